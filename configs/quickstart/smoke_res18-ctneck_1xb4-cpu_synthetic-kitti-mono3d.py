@@ -1,0 +1,66 @@
+# The quickstart: upstream SMOKE (SMOKEMono3D + SMOKEMono3DHead + SMOKECoder, taken
+# unchanged from the mmdet3d wheel) sized for a 2-core CPU: a ResNet-18 backbone with
+# mmdet's CenterNet deconvolution neck (no DCN; mmcv's CPU DCN is very slow), input
+# 640x192, trained from scratch on the synthetic KITTI-like world and evaluated with
+# KittiMetric (CPU rotated IoU from mono3d_plugins.evaluation).
+_base_ = [
+    'mmdet3d::smoke/smoke_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d.py',
+    'mono3d_plugins::_base_/datasets/synthetic-kitti-mono3d.py',
+]
+custom_imports = dict(imports=['mono3d_plugins'], allow_failed_imports=False)
+
+img_scale = (640, 192)
+model = dict(
+    backbone=dict(
+        _delete_=True,
+        type='mmdet.ResNet',
+        depth=18,
+        num_stages=4,
+        out_indices=(3, ),
+        norm_cfg=dict(type='BN', requires_grad=True),
+        norm_eval=False,
+        style='pytorch',
+        init_cfg=None),
+    neck=dict(
+        _delete_=True,
+        type='mmdet.CTResNetNeck',
+        in_channels=512,
+        num_deconv_filters=(128, 64, 64),
+        num_deconv_kernels=(4, 4, 4),
+        use_dcn=False),
+    bbox_head=dict(in_channels=64, feat_channels=64, cls_branch=(128, ),
+                   reg_branch=((128, ), )))
+
+backend_args = None
+train_pipeline = [
+    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
+    dict(type='LoadAnnotations3D', with_bbox=True, with_label=True, with_attr_label=False,
+         with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True),
+    dict(type='RandomFlip3D', flip_ratio_bev_horizontal=0.5),
+    dict(type='AffineResize', img_scale=img_scale, down_ratio=4),
+    dict(type='Pack3DDetInputs',
+         keys=['img', 'gt_bboxes', 'gt_bboxes_labels', 'gt_bboxes_3d', 'gt_labels_3d',
+               'centers_2d', 'depths']),
+]
+test_pipeline = [
+    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
+    dict(type='AffineResize', img_scale=img_scale, down_ratio=4),
+    dict(type='Pack3DDetInputs', keys=['img']),
+]
+train_dataloader = dict(batch_size=4, num_workers=1, dataset=dict(pipeline=train_pipeline))
+val_dataloader = dict(num_workers=1, dataset=dict(pipeline=test_pipeline))
+test_dataloader = val_dataloader
+
+max_epochs = 12
+train_cfg = dict(type='EpochBasedTrainLoop', max_epochs=max_epochs, val_interval=max_epochs)
+param_scheduler = [
+    dict(type='LinearLR', start_factor=0.1, by_epoch=False, begin=0, end=50),
+    dict(type='MultiStepLR', begin=0, end=max_epochs, by_epoch=True,
+         milestones=[int(max_epochs * 0.8)], gamma=0.1),
+]
+optim_wrapper = dict(optimizer=dict(type='Adam', lr=1e-3), clip_grad=dict(max_norm=35.0))
+
+default_hooks = dict(logger=dict(type='LoggerHook', interval=10),
+                     checkpoint=dict(type='CheckpointHook', interval=max_epochs))
+env_cfg = dict(dist_cfg=dict(backend='gloo'))
+randomness = dict(seed=0)
