@@ -1,0 +1,80 @@
+"""Bad camera input in infos raises errors that name the file, the sample and the key."""
+import copy
+import pickle
+
+import numpy as np
+import pytest
+from mmdet3d.registry import DATASETS
+
+from mono3d_plugins.datasets import write_kitti_mono3d_infos, write_nuscenes_mono3d_infos
+from mono3d_plugins.geometry import CameraInputError
+
+MODALITY = dict(use_lidar=False, use_camera=True)
+
+
+def _rewrite(ann_file, edit):
+    with open(ann_file, 'rb') as f:
+        infos = pickle.load(f)
+    edit(infos['data_list'])
+    out = ann_file.replace('.pkl', '_edited.pkl')
+    with open(out, 'wb') as f:
+        pickle.dump(infos, f)
+    return out
+
+
+def _build_kitti(spec, ann_file, test_mode=False):
+    return DATASETS.build(dict(
+        type='KittiMono3DDataset', data_root=spec['data_root'], ann_file=ann_file,
+        data_prefix=spec['data_prefix'], pipeline=[], modality=MODALITY, box_type_3d='Camera',
+        metainfo=dict(classes=['Pedestrian', 'Cyclist', 'Car']), test_mode=test_mode))
+
+
+@pytest.fixture
+def kitti_spec(upstream_testdata, tmp_path):
+    return write_kitti_mono3d_infos(tmp_path, upstream_testdata)
+
+
+def test_valid_kitti_infos_equal_upstream(kitti_spec):
+    ours = _build_kitti(kitti_spec, kitti_spec['ann_file'])
+    upstream = DATASETS.build(dict(
+        type='KittiDataset', data_root=kitti_spec['data_root'], ann_file=kitti_spec['ann_file'],
+        data_prefix=kitti_spec['data_prefix'], pipeline=[], modality=MODALITY,
+        load_type='fov_image_based', box_type_3d='Camera',
+        metainfo=dict(classes=['Pedestrian', 'Cyclist', 'Car'])))
+    for a, b in zip(ours, upstream):
+        assert a['img_path'] == b['img_path']
+        np.testing.assert_array_equal(a['ann_info']['gt_bboxes_3d'].tensor,
+                                      b['ann_info']['gt_bboxes_3d'].tensor)
+
+
+@pytest.mark.parametrize('edit, message', [
+    (lambda dl: dl[1]['images']['CAM2'].pop('cam2img'),
+     r"sample 7: key images\['CAM2'\]\[cam2img\]' is missing"),
+    (lambda dl: dl[1]['images']['CAM2'].__setitem__('cam2img', np.full((4, 4), np.inf).tolist()),
+     r'sample 7: .*non-finite'),
+    (lambda dl: dl[1]['images']['CAM2']['cam2img'][0].__setitem__(0, 0.0),
+     r'sample 7: .*non-positive focal length'),
+    (lambda dl: dl[1]['images']['CAM2'].__setitem__('img_path', 'nope.png'),
+     r"sample 7: image images\['CAM2'\]\[img_path\] = '.*nope.png' does not exist"),
+    (lambda dl: dl[0].pop('cam_instances'), r"sample 0: key cam_instances\['CAM2'\] is missing"),
+])
+def test_bad_kitti_camera_input(kitti_spec, edit, message):
+    ann_file = _rewrite(kitti_spec['ann_file'], edit)
+    with pytest.raises(CameraInputError, match=message) as err:
+        _build_kitti(kitti_spec, ann_file)
+    assert 'kitti_mono3d_infos_edited.pkl' in str(err.value)
+
+
+def test_nuscenes_frame_without_cam_instances_is_rejected(upstream_testdata, tmp_path):
+    """Upstream NuScenesDataset would silently yield a sample with no targets."""
+    spec = write_nuscenes_mono3d_infos(tmp_path, upstream_testdata)
+    ann_file = _rewrite(spec['ann_file'], lambda dl: dl[0].pop('cam_instances'))
+    cfg = dict(data_root=spec['data_root'], ann_file=ann_file, data_prefix=spec['data_prefix'],
+               pipeline=[], metainfo=dict(classes=['car', 'pedestrian', 'traffic_cone']))
+    upstream = DATASETS.build(dict(copy.deepcopy(cfg), type='NuScenesDataset',
+                                   load_type='mv_image_based', box_type_3d='Camera',
+                                   modality=MODALITY, use_valid_flag=True))
+    assert len(upstream[0]['ann_info']['gt_labels_3d']) == 0  # the silent failure
+    with pytest.raises(CameraInputError,
+                       match=r"sample 0: key cam_instances\['CAM_BACK_LEFT'\] is missing"):
+        DATASETS.build(dict(cfg, type='NuScenesMono3DDataset'))

@@ -1,0 +1,73 @@
+"""The package as users meet it: the version gate, registration, config lookup, the wheel."""
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+from mmengine.config import Config
+
+import mono3d_plugins
+
+ROOT = Path(__file__).resolve().parents[1]
+QUICKSTART = 'mono3d_plugins::quickstart/smoke_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py'
+
+
+def test_version_gate_names_what_to_install(monkeypatch):
+    real = mono3d_plugins._metadata.version
+
+    def fake_version(dist):
+        return {'mmcv': '2.2.0', 'mmdet': '3.3.0'}.get(dist, real(dist))
+
+    monkeypatch.setattr(mono3d_plugins._metadata, 'version', fake_version)
+    with pytest.raises(ImportError) as err:
+        mono3d_plugins.check_mm_stack()
+    msg = str(err.value)
+    assert 'mmcv==2.2.0 is installed' in msg and '2.0.0rc4 <= mmcv < 2.2.0' in msg
+    assert 'MMCV_WITH_OPS=1' in msg and 'mmdet==' not in msg
+
+
+def test_version_gate_missing_package(monkeypatch):
+    def fake_version(dist):
+        raise mono3d_plugins._metadata.PackageNotFoundError(dist)
+
+    monkeypatch.setattr(mono3d_plugins._metadata, 'version', fake_version)
+    with pytest.raises(ImportError, match='mmdet3d is not installed; install it with: '
+                                          'pip install "mmdet3d==1.4.0"'):
+        mono3d_plugins.check_mm_stack()
+
+
+def test_custom_imports_registers_plugins_in_a_fresh_process():
+    code = ('from mmengine.config import Config; from mmdet3d.registry import DATASETS; '
+            f'cfg = Config.fromfile({QUICKSTART!r}); '
+            'assert cfg.custom_imports.imports == ["mono3d_plugins"]; '
+            'assert DATASETS.get("KittiMono3DDataset") is not None; print("ok")')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         cwd=ROOT / 'tests')
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().endswith('ok')
+
+
+def test_quickstart_config_inherits_upstream_smoke():
+    cfg = Config.fromfile(QUICKSTART)
+    assert cfg.default_scope == 'mmdet3d'
+    assert cfg.model.type == 'SMOKEMono3D' and cfg.model.bbox_head.type == 'SMOKEMono3DHead'
+    assert cfg.model.backbone.type == 'mmdet.ResNet' and cfg.model.neck.use_dcn is False
+    assert cfg.model.bbox_head.bbox_coder.base_depth == (28.01, 16.32)  # upstream's
+    assert cfg.train_dataloader.dataset.type == 'KittiMono3DDataset'
+    assert cfg.val_evaluator.type == 'KittiMetric'
+
+
+def test_wheel_ships_configs(tmp_path):
+    out = subprocess.run([sys.executable, '-m', 'pip', 'wheel', '--no-deps',
+                          '--no-build-isolation', '-q', '-w', str(tmp_path), str(ROOT)],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    wheel = next(tmp_path.glob('mono3d_plugins-*.whl'))
+    names = zipfile.ZipFile(wheel).namelist()
+    for cfg in ('mono3d_plugins/.mim/configs/_base_/datasets/synthetic-kitti-mono3d.py',
+                'mono3d_plugins/.mim/configs/quickstart/'
+                'smoke_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py'):
+        assert cfg in names
+    top_level = next(n for n in names if n.endswith('top_level.txt'))
+    assert zipfile.ZipFile(wheel).read(top_level).decode().split() == ['mono3d_plugins']
