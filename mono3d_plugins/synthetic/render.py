@@ -70,9 +70,11 @@ class ObjectView:
         center_3d: (3,) gravity centre in camera coordinates.
         center_2d: (2,) projection ``(u, v)`` of ``center_3d``.
         depth: ``center_3d[2]``.
-        bbox: ``[x1, y1, x2, y2]``: 2D box of the near-clipped projected box,
-            clipped to the pixel-centre extent ``[0, W-1] x [0, H-1]``.
-        bbox_unclipped: The same box before clipping to the image.
+        bbox: ``[x1, y1, x2, y2]``: extent of the near-clipped projected box
+            intersected with the pixel-centre extent ``[0, W-1] x [0, H-1]`` of
+            the image (like mmdet3d's converters: hull of the corners in front
+            of the camera, intersected with the canvas).
+        bbox_unclipped: Extent of the near-clipped projected box.
         truncated: Fraction of ``bbox_unclipped``'s area outside the image.
         occlusion: Fraction of the in-image silhouette hidden by other objects.
         occluded: ``occlusion`` binned by :data:`OCCLUSION_BINS` into 0/1/2.
@@ -184,21 +186,36 @@ def _background(camera: CameraSpec, style: GroundStyle) -> Tuple[np.ndarray, np.
     return rgb, depth
 
 
-def clip_polygon_near(poly: np.ndarray, z_near: float = Z_NEAR) -> np.ndarray:
-    """Clip a convex (N, 3) camera-frame polygon to the half-space ``z >= z_near``.
+def clip_polygon(poly: np.ndarray, axis: int, bound: float, upper: bool = False) -> np.ndarray:
+    """Clip a convex (N, D) polygon to the half-space ``poly[:, axis] >= bound``.
 
-    Sutherland-Hodgman against one plane; returns (M, 3), M == 0 when the
-    polygon lies entirely behind the plane.
+    With ``upper=True`` the half-space is ``poly[:, axis] <= bound``.
+    Sutherland-Hodgman against one plane; returns (M, D), M == 0 when
+    nothing is left.
     """
+    sign = -1.0 if upper else 1.0
     out = []
     for i in range(len(poly)):
         a, b = poly[i], poly[(i + 1) % len(poly)]
-        a_in, b_in = a[2] >= z_near, b[2] >= z_near
+        a_in, b_in = sign * (a[axis] - bound) >= 0, sign * (b[axis] - bound) >= 0
         if a_in:
             out.append(a)
         if a_in != b_in:
-            out.append(a + (b - a) * ((z_near - a[2]) / (b[2] - a[2])))
-    return np.array(out, dtype=np.float64).reshape(-1, 3)
+            out.append(a + (b - a) * ((bound - a[axis]) / (b[axis] - a[axis])))
+    return np.array(out, dtype=np.float64).reshape(-1, poly.shape[1])
+
+
+def clip_polygon_near(poly: np.ndarray, z_near: float = Z_NEAR) -> np.ndarray:
+    """Clip a convex (N, 3) camera-frame polygon to ``z >= z_near``."""
+    return clip_polygon(poly, 2, z_near)
+
+
+def clip_polygon_image(pix: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Clip a convex (N, 2) pixel polygon to the pixel-centre extent ``[0, W-1] x [0, H-1]``."""
+    for axis, bound, upper in ((0, 0, False), (0, width - 1, True), (1, 0, False),
+                               (1, height - 1, True)):
+        pix = clip_polygon(pix, axis, bound, upper)
+    return pix
 
 
 def project(points: np.ndarray, camera: CameraSpec) -> np.ndarray:
@@ -260,24 +277,28 @@ def render(scene: Scene,
     kinv_u = (np.arange(width) - camera.cx) / camera.fx
     kinv_v = (np.arange(height) - camera.cy) / camera.fy
 
-    drawn, extents, views = [], [], []
+    drawn, extents = [], []
     for obj in scene.objects:
         corners = obj.corners()
         c, s = math.cos(obj.yaw), math.sin(obj.yaw)
         normals = _FACE_NORMALS @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T
         corners_cam = corners @ rot.T + trans
-        faces, extent = [], []
+        faces, raw, inside = [], [], []
         for face, normal in zip(_FACES, normals):
             poly = clip_polygon_near(corners_cam[list(face)])
             if len(poly) < 3:
                 continue
             pix = project(poly, camera)
-            extent.append(pix)
+            raw.append(pix)
+            inside.append(clip_polygon_image(pix, width, height))
             if normal @ (corners[face[0]] - cam_pos) < 0:  # faces the camera
                 lit = AMBIENT + (1 - AMBIENT) * max(0.0, float(normal @ SUN_DIRECTION))
-                faces.append((pix, rot @ normal, poly[0], np.asarray(obj.color) * lit))
-        drawn.append(faces)
-        extents.append(np.concatenate(extent) if extent else None)
+                normal_cam = rot @ normal
+                faces.append((inside[-1], normal_cam, float(normal_cam @ poly[0]),
+                              np.asarray(obj.color) * lit))
+        drawn.append([f for f in faces if len(f[0])])
+        extents.append((np.concatenate(raw) if raw else None,
+                        np.concatenate(inside) if any(len(p) for p in inside) else None))
 
     distance = [math.dist((o.x, o.y, o.h / 2), cam_pos) for o in scene.objects]
     order = sorted(range(len(scene.objects)), key=lambda i: -distance[i])  # far to near
@@ -285,64 +306,62 @@ def render(scene: Scene,
     for i in order:
         if not drawn[i]:
             continue
+        # The faces are clipped to the image, so the ROI is their extent.
         all_pix = np.concatenate([f[0] for f in drawn[i]])
-        x0, y0 = np.maximum(np.floor(all_pix.min(0)).astype(np.int64), 0)
-        x1 = min(width, int(np.floor(all_pix[:, 0].max())) + 2)
-        y1 = min(height, int(np.floor(all_pix[:, 1].max())) + 2)
-        if x0 >= x1 or y0 >= y1:
-            continue
+        x0, y0 = np.floor(all_pix.min(0)).astype(np.int64)
+        x1, y1 = np.minimum(np.floor(all_pix.max(0)).astype(np.int64) + 2, (width, height))
         sil = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        for pix, normal_cam, point, color in drawn[i]:
+        for pix, *_ in drawn[i]:
             pts = np.round((pix - (x0, y0)) * (1 << _SHIFT)).astype(np.int32)
-            face_mask = np.zeros_like(sil)
-            cv2.fillConvexPoly(face_mask, pts, 1, cv2.LINE_8, _SHIFT)
-            sil |= face_mask
-            rows, cols = np.nonzero(face_mask)
-            if not len(rows):
-                continue
-            denom = (normal_cam[0] * kinv_u[cols + x0] + normal_cam[1] * kinv_v[rows + y0]
+            cv2.fillConvexPoly(sil, pts, 1, cv2.LINE_8, _SHIFT)
+        rows, cols = np.nonzero(sil)
+        silhouette[i] = len(rows)
+        rows, cols = rows + y0, cols + x0
+        # Entry depth into a convex solid: the largest plane depth over the
+        # faces turned to the camera; that face is the one seen.
+        plane_z = np.full((len(drawn[i]), len(rows)), -np.inf)
+        for k, (_, normal_cam, offset, _) in enumerate(drawn[i]):
+            denom = (normal_cam[0] * kinv_u[cols] + normal_cam[1] * kinv_v[rows]
                      + normal_cam[2])
             with np.errstate(divide='ignore', invalid='ignore'):
-                z = (normal_cam @ point) / denom
-            rows, cols = rows + y0, cols + x0
-            keep = (z > 0) & (z < zbuf[rows, cols])
-            rows, cols = rows[keep], cols[keep]
-            zbuf[rows, cols] = z[keep]
-            ids[rows, cols] = i + 1
-            rgb[rows, cols] = color
-        silhouette[i] = int(sil.sum())
+                z = offset / denom
+            plane_z[k] = np.where(np.isfinite(z) & (z > 0), z, -np.inf)
+        face = plane_z.argmax(0)
+        z = plane_z[face, np.arange(len(rows))]
+        keep = (z > 0) & (z < zbuf[rows, cols])
+        rows, cols, z, face = rows[keep], cols[keep], z[keep], face[keep]
+        zbuf[rows, cols] = z
+        ids[rows, cols] = i + 1
+        rgb[rows, cols] = np.stack([f[3] for f in drawn[i]])[face]
 
     visible_px = np.bincount(ids.ravel(), minlength=len(scene.objects) + 1)[1:]
-    for i, obj in enumerate(scene.objects):
-        views.append(_view(i, obj, camera, extents[i], int(visible_px[i]), int(silhouette[i]),
-                           min_box_px, min_visible_px))
-
+    views = [_view(i, obj, camera, *extents[i], int(visible_px[i]), int(silhouette[i]),
+                   min_box_px, min_visible_px) for i, obj in enumerate(scene.objects)]
     depth = np.where(ids > 0, zbuf, ground_depth)
     image = cv2.cvtColor(np.clip(np.round(rgb), 0, 255).astype(np.uint8), cv2.COLOR_RGB2BGR)
     return RenderResult(image, depth, ids if return_masks else None, views)
 
 
-def _view(index: int, obj: Object3D, camera: CameraSpec, extent: Optional[np.ndarray],
-          visible_px: int, silhouette_px: int, min_box_px: float,
-          min_visible_px: int) -> ObjectView:
+def _view(index: int, obj: Object3D, camera: CameraSpec, raw_extent: Optional[np.ndarray],
+          image_extent: Optional[np.ndarray], visible_px: int, silhouette_px: int,
+          min_box_px: float, min_visible_px: int) -> ObjectView:
     bbox_3d, center = camera_box(obj, camera)
     depth = float(center[2])
     center_2d = (project(center[None], camera)[0] if depth > 0
                  else np.full(2, np.nan))
     alpha = wrap_angle(bbox_3d[6] - math.atan2(bbox_3d[0], bbox_3d[2]))
-    if extent is None:
-        raw = np.full(4, np.nan)
-        box = np.full(4, np.nan)
-        truncated = 1.0
-    else:
-        raw = np.concatenate([extent.min(0), extent.max(0)])
+    raw, box = np.full(4, np.nan), np.full(4, np.nan)
+    truncated = 1.0
+    if raw_extent is not None:
+        raw = np.concatenate([raw_extent.min(0), raw_extent.max(0)])
         limits = np.array([camera.width - 1, camera.height - 1], np.float64)
-        box = np.concatenate([np.clip(raw[:2], 0, limits), np.clip(raw[2:], 0, limits)])
+        inside = np.prod(np.clip(raw[2:], 0, limits) - np.clip(raw[:2], 0, limits))
         raw_area = float(np.prod(raw[2:] - raw[:2]))
-        box_area = float(np.prod(np.maximum(box[2:] - box[:2], 0)))
-        truncated = 1.0 - box_area / raw_area if raw_area > 0 else 1.0
+        truncated = 1.0 - float(inside) / raw_area if raw_area > 0 else 1.0
+    if image_extent is not None:
+        box = np.concatenate([image_extent.min(0), image_extent.max(0)])
     occlusion = 1.0 - visible_px / silhouette_px if silhouette_px else 1.0
-    visible = bool(depth > Z_NEAR and visible_px >= min_visible_px and extent is not None
+    visible = bool(depth > Z_NEAR and visible_px >= min_visible_px and image_extent is not None
                    and box[2] - box[0] >= min_box_px and box[3] - box[1] >= min_box_px)
     return ObjectView(index=index, bbox_3d=bbox_3d, center_3d=center, center_2d=center_2d,
                       depth=depth, bbox=box, bbox_unclipped=raw, truncated=float(truncated),
