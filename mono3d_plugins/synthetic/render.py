@@ -13,9 +13,11 @@ What one :func:`render` call draws, in the camera's pixel grid:
   near plane ``z = Z_NEAR`` (so boxes partly behind the camera stay sane),
   projected and filled with ``cv2.fillConvexPoly``, Lambertian-shaded by
   the fixed :data:`SUN_DIRECTION`. Objects are drawn in painter's order (far
-  to near) and each face pixel also passes a depth test against the face's
-  exact plane depth, so the image, the depth map and the id mask agree even
-  where painter's order of whole boxes would be wrong.
+  to near); every pixel of an object's silhouette takes the depth where its
+  ray enters the box (the largest plane depth over the faces turned to the
+  camera, which also picks the face, hence the shade, it sees) and passes a
+  depth test, so the image, the depth map and the id mask agree even where
+  painter's order of whole boxes would be wrong.
 
 Depth is the camera-frame ``z`` (metres) of the surface seen at each pixel
 centre: the face plane for objects, ``z = fy * h / (v - cy)`` for the ground
@@ -23,9 +25,10 @@ under a pitch-0 camera, and 0 for the sky.
 
 Per-object annotations (:class:`ObjectView`) come from the same geometry:
 the 3D box in camera coordinates as ``CameraInstance3DBoxes`` expects, the
-projection of its gravity centre, the 2D box of the near-clipped projection,
-truncation (fraction of that box outside the image) and occlusion (fraction
-of the object's in-image silhouette hidden by nearer objects).
+projection of its gravity centre, the 2D box of the near-clipped projection
+within the image, truncation (fraction of the unclipped 2D box outside the
+image) and occlusion (fraction of the object's in-image silhouette hidden by
+nearer objects).
 """
 import functools
 import math
@@ -39,9 +42,9 @@ from .cameras import CameraSpec, get_camera
 from .scene import GroundStyle, Object3D, Scene
 
 #: Unit vector towards the sun in the ego frame (x forward, y left, z up).
-SUN_DIRECTION = np.array([-0.35, 0.45, 0.82]) / np.linalg.norm([-0.35, 0.45, 0.82])
+SUN_DIRECTION = np.array([-0.3, 0.4, 0.87]) / np.linalg.norm([-0.3, 0.4, 0.87])
 #: Ambient share of the Lambertian shading: ``ambient + (1 - ambient) * max(0, n . sun)``.
-AMBIENT = 0.35
+AMBIENT = 0.45
 #: Near clipping plane (camera z, metres).
 Z_NEAR = 0.1
 #: Distance (m) at which the ground has faded ~63 % into the horizon colour.

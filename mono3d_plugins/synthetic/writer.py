@@ -62,6 +62,7 @@ from typing import Dict, List, Optional, Sequence, Union
 
 import cv2
 import numpy as np
+from tqdm import tqdm
 
 from .cameras import CameraSpec, get_camera, lidar2ego
 from .render import ObjectView, render
@@ -207,8 +208,6 @@ def generate(out_dir: str,
         ValueError: Non-positive ``frames``, negative ``val_frames`` or
             ``seed``, an unknown camera preset or taxonomy, repeated camera names.
     """
-    from tqdm import tqdm
-
     frames = _count(frames, 'frames', 1)
     val_frames = max(1, frames // 4) if val_frames is None else _count(val_frames, 'val_frames', 0)
     seed = _count(seed, 'seed', 0)

@@ -151,11 +151,12 @@ def test_corners_of_the_camera_box_bound_the_2d_box(rendered):
     for _, cam, _, v in _annotated(rendered):
         if v.truncated > 0:
             continue
-        corners = CameraInstance3DBoxes(torch.tensor([v.bbox_3d])).corners[0]
-        pix = points_cam2img(corners, torch.tensor(cam.cam2img)).numpy()
-        np.testing.assert_allclose(v.bbox, [*pix.min(0), *pix.max(0)], atol=1e-6)
-        gravity = CameraInstance3DBoxes(torch.tensor([v.bbox_3d])).gravity_center[0].numpy()
-        np.testing.assert_allclose(gravity, v.center_3d, atol=1e-9)
+        boxes = CameraInstance3DBoxes(torch.tensor([v.bbox_3d], dtype=torch.float32))
+        pix = points_cam2img(boxes.corners[0],
+                             torch.tensor(cam.cam2img, dtype=torch.float32)).numpy()
+        np.testing.assert_allclose(v.bbox, [*pix.min(0), *pix.max(0)], atol=2e-3)
+        gravity = boxes.gravity_center[0].numpy()
+        np.testing.assert_allclose(gravity, v.center_3d, atol=1e-5)
         assert v.depth == pytest.approx(gravity[2])
 
 
@@ -207,3 +208,25 @@ def test_nearer_object_hides_the_farther_one():
     assert v_near.occluded == 0 and not v_behind.visible  # fully hidden
     v_near, v_half = render(scene_from_objects([near, half]), cam).views
     assert v_half.visible and v_half.occluded in (1, 2) and 0 < v_half.occlusion < 1
+
+
+def test_pitched_camera_ground_and_boxes(scenes):
+    cam = CameraSpec('pitched', 200, 200, 160, 48, 320, 96, 1.6, yaw_deg=20.0, pitch_deg=4.0)
+    scene = scenes[1]
+    res = render(scene, cam, return_masks=True)
+    rows, cols = np.nonzero(res.mask >= 0)
+    z, ids = raycast(scene, cam, rows, cols)
+    agree = ids == res.mask[rows, cols]
+    assert _on_boundary(res.mask, rows[~agree], cols[~agree]).all()
+    obj = agree & (ids > 0)
+    np.testing.assert_allclose(res.depth[rows[obj], cols[obj]], z[obj], rtol=1e-4)
+    # ground: camera z of the ray's hit with z = 0, horizon tan(pitch) * fy above cy
+    ground = agree & (ids == 0)
+    rays = np.stack([(cols - cam.cx) / cam.fx, (rows - cam.cy) / cam.fy,
+                     np.ones(len(rows))], axis=1) @ cam.cam2ego[:3, :3].T
+    down = rows > cam.cy - cam.fy * math.tan(math.radians(cam.pitch_deg))
+    np.testing.assert_array_equal(rays[:, 2] < 0, down)
+    g = ground & down
+    np.testing.assert_allclose(res.depth[rows[g], cols[g]], cam.mount_height / -rays[g, 2],
+                               rtol=1e-5)
+    assert np.all(res.depth[rows[ground & ~down], cols[ground & ~down]] == 0)

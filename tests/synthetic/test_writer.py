@@ -156,12 +156,14 @@ def test_multi_view_infos(world):
                 np.testing.assert_allclose(a['bbox_3d'], gravity, atol=1e-12)
                 assert a['velocity'] == [0.0, 0.0] and a['bbox_3d_isvalid'] is True
                 seen.add(a['index'])
-            # frame-level LiDAR boxes convert to this camera's boxes
+            # frame-level LiDAR boxes convert to this camera's boxes (correct_yaw:
+            # the default yaw formula assumes a camera looking along lidar +x)
             lidar = {i['index']: i['bbox_3d'] for i in info['instances']}
             for b in kitti_style:
                 box = LiDARInstance3DBoxes(torch.tensor([lidar[b['index']]]),
                                            origin=(0.5, 0.5, 0.5))
-                cam_box = box.convert_to(Box3DMode.CAM, torch.tensor(img['lidar2cam']))
+                cam_box = box.convert_to(Box3DMode.CAM, torch.tensor(img['lidar2cam']),
+                                         correct_yaw=True)
                 np.testing.assert_allclose(cam_box.tensor[0, :6].numpy(), b['bbox_3d'][:6],
                                            atol=1e-5)
                 assert np.cos(cam_box.tensor[0, 6].item() - b['bbox_3d'][6]) == pytest.approx(1)
@@ -173,12 +175,12 @@ def test_kitti_dataset_loads_the_written_boxes(world):
 
     out, _, paths = world
     infos = _load(paths['kitti_infos_train'])['data_list']
-    ds = DATASETS.build(dataset_cfg(out, 'kitti', 'train', MONO_PIPELINE,
-                                    filter_empty_gt=False))
+    ds = DATASETS.build(dataset_cfg(out, 'kitti', 'train', MONO_PIPELINE))
     assert len(ds) == 3
     for i, info in enumerate(infos):
-        sample = ds[i]
         inst = info['cam_instances']['CAM2']
+        assert inst  # every frame of this world shows objects to this camera
+        sample = ds[i]
         gt3d = sample['data_samples'].gt_instances_3d
         gt2d = sample['data_samples'].gt_instances
         np.testing.assert_allclose(gt3d.bboxes_3d.tensor.numpy(),
@@ -200,12 +202,17 @@ def test_nuscenes_dataset_loads_the_written_boxes(nus_world):
     from mmdet3d.registry import DATASETS
 
     out, cams = nus_world
-    ds = DATASETS.build(dataset_cfg(out, 'mv', 'train', MONO_PIPELINE, filter_empty_gt=False))
+    ds = DATASETS.build(dataset_cfg(out, 'mv', 'train', MONO_PIPELINE))
     assert len(ds) == 2 * len(cams)  # one sample per frame and camera
+    checked = 0
     for i in range(len(ds)):
         frame, cam = divmod(i, len(cams))
         inst = _load(out / f'{cams[cam].name}_infos_train.pkl')['data_list'][frame][
             'cam_instances']['CAM2']
+        assert len(ds.get_data_info(i)['ann_info']['gt_labels_3d']) == len(inst)
+        if not inst:  # upstream packing fails on empty samples; training filters them
+            continue
+        checked += 1
         sample = ds[i]
         gt3d = sample['data_samples'].gt_instances_3d
         # loaded from gravity centres with origin (0.5, 0.5, 0.5): bottom centres again
@@ -216,6 +223,7 @@ def test_nuscenes_dataset_loads_the_written_boxes(nus_world):
         np.testing.assert_array_equal(gt3d.labels_3d.numpy(), [x['bbox_label_3d'] for x in inst])
         np.testing.assert_array_equal(gt3d.attr_labels.numpy(), [x['attr_label'] for x in inst])
         assert tuple(sample['inputs']['img'].shape[1:]) == (cams[cam].height, cams[cam].width)
+    assert checked >= 2
 
 
 def test_kitti_metric_reads_the_ground_truth(world):
@@ -280,3 +288,12 @@ def test_cli_writes_a_world_and_reports_bad_input(tmp_path, capsys, monkeypatch)
         with pytest.raises(SystemExit) as exc:
             synth_main(['--out', str(tmp_path / 'bad')] + argv)
         assert exc.value.code == 2 and match in capsys.readouterr().err
+
+
+def test_the_scene_does_not_depend_on_the_camera_set(tmp_path):
+    cams = _cameras()
+    generate(tmp_path / 'one', 2, cameras=cams[:1], seed=9, val_frames=0, progress=False)
+    generate(tmp_path / 'all', 2, cameras=cams, seed=9, val_frames=0, progress=False)
+    one, both = _files(tmp_path / 'one'), _files(tmp_path / 'all')
+    for key in ('images/kitti/000001.png', 'depth/kitti/000001.png', 'kitti_infos_train.pkl'):
+        assert one[key] == both[key]
