@@ -1,1 +1,3 @@
+from .camera_group_metric import CameraGroupMetric
 
+__all__ = ['CameraGroupMetric']
