@@ -197,6 +197,8 @@ def clip_polygon(poly: np.ndarray, axis: int, bound: float, upper: bool = False)
     nothing is left.
     """
     sign = -1.0 if upper else 1.0
+    if (sign * (poly[:, axis] - bound) >= 0).all():
+        return poly
     out = []
     for i in range(len(poly)):
         a, b = poly[i], poly[(i + 1) % len(poly)]
@@ -287,7 +289,7 @@ def render(scene: Scene,
         normals = _FACE_NORMALS @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T
         corners_cam = corners @ rot.T + trans
         faces, raw, inside = [], [], []
-        for face, normal in zip(_FACES, normals):
+        for face, normal in zip(_FACES if corners_cam[:, 2].max() >= Z_NEAR else (), normals):
             poly = clip_polygon_near(corners_cam[list(face)])
             if len(poly) < 3:
                 continue

@@ -230,3 +230,32 @@ def test_pitched_camera_ground_and_boxes(scenes):
     np.testing.assert_allclose(res.depth[rows[g], cols[g]], cam.mount_height / -rays[g, 2],
                                rtol=1e-5)
     assert np.all(res.depth[rows[ground & ~down], cols[ground & ~down]] == 0)
+
+
+def test_box_convention_is_the_upstream_kitti_one(upstream_testdata, scenes, small_cameras):
+    """Upstream: ``bbox_3d`` is bottom centre, (l, h, w), ry; ``center_2d`` the gravity centre."""
+    import pickle
+
+    import torch
+    from mmdet3d.structures import CameraInstance3DBoxes, points_cam2img
+
+    with open(upstream_testdata / 'kitti' / 'kitti_infos_train.pkl', 'rb') as f:
+        info = pickle.load(f)['data_list'][0]
+    inst, cam2img = info['instances'][0], torch.tensor(info['images']['CAM2']['cam2img'])
+    boxes = CameraInstance3DBoxes(torch.tensor([inst['bbox_3d']]))
+    uvz = points_cam2img(boxes.gravity_center, cam2img, with_depth=True)[0].numpy()
+    np.testing.assert_allclose(uvz, [*inst['center_2d'], inst['depth']], rtol=1e-4)
+    pix = points_cam2img(boxes.corners[0], cam2img).numpy()   # a hand-drawn box: a few px
+    np.testing.assert_allclose([*pix.min(0), *pix.max(0)], inst['bbox'], atol=12)
+    assert inst['bbox_3d'][4] == max(inst['bbox_3d'][3:6])    # a pedestrian: h is index 4
+    # ours: the same reading gives our gravity centre, projection and height
+    cam = small_cameras['kitti']
+    views = [v for v in render(scenes[0], cam).views if v.visible]
+    ours = CameraInstance3DBoxes(torch.tensor(np.stack([v.bbox_3d for v in views]),
+                                              dtype=torch.float32))
+    uvz = points_cam2img(ours.gravity_center, torch.tensor(cam.cam2img, dtype=torch.float32),
+                         with_depth=True).numpy()
+    np.testing.assert_allclose(uvz[:, :2], [v.center_2d for v in views], atol=1e-3)
+    np.testing.assert_allclose(uvz[:, 2], [v.depth for v in views], rtol=1e-5)
+    np.testing.assert_allclose(ours.height.numpy(), [scenes[0].objects[v.index].h for v in views],
+                               rtol=1e-6)
