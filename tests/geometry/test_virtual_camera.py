@@ -3,8 +3,12 @@ import numpy as np
 import pytest
 import torch
 
-from mono3d_plugins.geometry import (CameraInputError, apply_affine, virtual_camera,
-                                     warp_instances_2d)
+from mono3d_plugins.geometry import (
+    CameraInputError,
+    apply_affine,
+    virtual_camera,
+    warp_instances_2d,
+)
 
 
 def random_cameras(rng, batch, shape):
@@ -49,8 +53,8 @@ def test_projection_identity_numpy_and_torch(shape, center_mode):
     affine, virtual = virtual_camera(mats, phi, center)
     assert affine.shape == (6, 3, 3) and virtual.shape == mats.shape
     assert isinstance(affine, np.ndarray) and affine.dtype == np.float64
-    np.testing.assert_allclose(project(virtual, points), apply_affine(affine, project(mats, points)),
-                               rtol=1e-10, atol=1e-8)
+    np.testing.assert_allclose(project(virtual, points),
+                               apply_affine(affine, project(mats, points)), rtol=1e-10, atol=1e-8)
     # the virtual focal lengths are Phi in both axes (fx != fy here), depth row untouched
     np.testing.assert_allclose(virtual[:, 0, 0], phi)
     np.testing.assert_allclose(virtual[:, 1, 1], phi)
