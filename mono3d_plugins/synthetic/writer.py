@@ -27,7 +27,10 @@ KITTI-style files (written for every camera) follow
   ``cam2img`` (4x4), ``lidar2cam`` (4x4), ``lidar2img`` (4x4); ``images['R0_rect']``
   (identity: the synthetic cameras are already rectified).
 - ``lidar_points``: ``lidar2ego``, ``Tr_velo_to_cam`` (= ``lidar2cam``). There is
-  no point cloud; use ``modality=dict(use_lidar=False, use_camera=True)``.
+  no point cloud; use ``modality=dict(use_lidar=False, use_camera=True)``. For a
+  camera turned away from lidar +x (``nus_rear``, side cameras), converting
+  boxes with ``lidar2cam`` needs ``convert_to(..., correct_yaw=True)``: mmdet3d's
+  default yaw formula assumes a forward-looking camera.
 - ``cam_instances['CAM2']`` and the frame's ``instances`` list the objects this
   camera sees (see :func:`~.render.render`): ``bbox_3d`` ``[x, y, z, l, h, w, ry]``
   in camera coordinates with ``(x, y, z)`` the bottom centre, ``bbox``,
@@ -53,6 +56,11 @@ The multi-view file (written when several cameras are given, or for the
 - ``instances``: objects seen by at least one camera, as LiDAR boxes
   ``[x, y, z, l, w, h, yaw]`` (gravity centre) with ``velocity`` and
   ``bbox_3d_isvalid``.
+- ``NuScenesDataset`` numbers its per-camera samples ``sample_idx * 6 + k``:
+  keep at most six cameras in one multi-view file.
+
+A camera may see no object in a frame; upstream training skips such samples
+(``filter_empty_gt=True``, the default) and its packing fails on them without it.
 """
 import json
 import os
@@ -327,7 +335,7 @@ def dataset_cfg(out_dir: str, camera: str, split: str, pipeline: Sequence[dict] 
         raise ValueError(f'camera {camera!r} has no info file in {out_dir!r}; available: '
                          + ', '.join(sorted({k.rsplit("_infos_", 1)[0]
                                              for k in manifest['files']})))
-    common = dict(data_root=out_dir, ann_file=stem + '.pkl', pipeline=list(pipeline),
+    common = dict(data_root=str(out_dir), ann_file=stem + '.pkl', pipeline=list(pipeline),
                   modality=dict(use_lidar=False, use_camera=True), box_type_3d='Camera',
                   metainfo=dict(classes=list(tax.class_names)), test_mode=split == 'val')
     if camera == 'mv':
