@@ -17,7 +17,8 @@ each as an option:
   (its classes' heatmap channels) and 1x1 regression conv (8 SMOKE channels, +1
   ORC) on the shared 3x3 branch features; an object is regressed by its
   group's conv, and the heatmap / regression losses are computed per group
-  (each heatmap loss normalised by its group's positives) and summed.
+  (each heatmap loss normalised by its group's positives; with ORC, each
+  group's objects form their own normalisation sets of eq. (4)) and summed.
 
 What ``D_i`` is (eq. (5)). SMOKE decodes three *disentangled* boxes per object,
 each with one predicted group of parameters and the others from the ground
@@ -34,7 +35,9 @@ dimensions), ``B_i^ori`` (predicted orientation). The ORC residual of object
 
 so ``sum_i r_i`` is exactly upstream's ``loss_bbox``, and ``loss_bbox``'s weight
 sets the residual scale that ORC's ``w_i^2`` term is balanced against (the
-optimum weight is ``w_i = 1 + (mean r - r_i) / 2``). As upstream, ``B_i^loc`` is
+unconstrained optimum is ``w_i = 1 + (mean r - r_i) / 2``). Eq. (5)'s ``1 / N``
+makes the ORC regression loss a per-object mean where upstream's is a sum over
+the batch's objects; ``loss_orc.loss_weight`` scales it. As upstream, ``B_i^loc`` is
 moved to its bottom centre with the *predicted* height, and objects of
 shift/scale-augmented images (``affine_aug``) get no regression loss; they are
 left out of the ORC normalisation too.

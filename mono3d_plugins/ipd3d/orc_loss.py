@@ -25,6 +25,8 @@ Conventions (the paper leaves them open):
 - The batch loss is the mean of eq. (5) over the non-empty normalisation sets
   (for ``'batch'`` that is eq. (5) itself).
 - ``N = 0`` gives an exact zero that stays connected to the inputs' graph.
+- A set of one object has ``w = m / (m + eps) = 1``: its ``o`` gets no gradient
+  (with ``'image'``, images holding a single object do not train the branch).
 - Only the weights' *ratios* enter eq. (4): the common level of ``m`` is not
   determined by the loss (see :class:`~mono3d_plugins.ipd3d.IPD3DHead` for
   what that means for score fusion at inference).
@@ -69,8 +71,8 @@ def _weights(conf_logits: Tensor, sets: Tensor, num_sets: int, eps: float) -> Te
     return count[sets] * m / (m_sum[sets] + eps)
 
 
-def orc_weights(conf_logits: Tensor, batch_idx: Optional[Tensor] = None, eps: float = 1e-6,
-                normalize: str = 'image') -> Tensor:
+def orc_weights(conf_logits: Tensor, batch_idx: Optional[Tensor] = None, *,
+                eps: float = 1e-6, normalize: str = 'image') -> Tensor:
     """Normalised object weights ``w_i`` of eq. (4).
 
     Args:
@@ -92,7 +94,7 @@ def orc_weights(conf_logits: Tensor, batch_idx: Optional[Tensor] = None, eps: fl
     return _weights(conf_logits, sets, num_sets, eps)
 
 
-def orc_loss(conf_logits: Tensor, residual: Tensor, batch_idx: Optional[Tensor] = None,
+def orc_loss(conf_logits: Tensor, residual: Tensor, batch_idx: Optional[Tensor] = None, *,
              eps: float = 1e-6, normalize: str = 'image') -> Tensor:
     """ORC regression loss, eq. (5) averaged over the non-empty normalisation sets.
 

@@ -119,7 +119,7 @@ def smoke_coder_config(priors: dict, decimals: int = 2, code_size: int = 7) -> s
         code_size (int): ``SMOKECoder.code_size`` (7: x, y, z, l, h, w, yaw).
 
     Returns:
-        str: Python source, one class per line with its name and box count.
+        str: Python source, one class per line with its name and number of boxes.
     """
     def fmt(values: List[float]) -> str:
         return '(' + ', '.join(f'{round(v, decimals)}' for v in values) + ')'
@@ -127,9 +127,9 @@ def smoke_coder_config(priors: dict, decimals: int = 2, code_size: int = 7) -> s
     total = sum(priors['num_instances'])
     lines = ['bbox_coder = dict(',
              "    type='SMOKECoder',",
-             f"    base_depth={fmt(priors['base_depth'])},  # z mean, std over {total} boxes",
+             f"    base_depth={fmt(priors['base_depth'])},  # z mean, std; boxes: {total}",
              '    base_dims=(  # mean (l, h, w)']
     for name, dims, n in zip(priors['classes'], priors['base_dims'], priors['num_instances']):
-        lines.append(f'        {fmt(dims)},  # {name}: {n} boxes')
+        lines.append(f'        {fmt(dims)},  # {name}; boxes: {n}')
     lines += ['    ),', f'    code_size={code_size})']
     return '\n'.join(lines) + '\n'

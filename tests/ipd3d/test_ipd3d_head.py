@@ -50,8 +50,10 @@ def _project(points, cam2img):
 
 
 def make_sample(boxes, labels, cam2img=K4, affine_aug=False):
-    """A Det3DDataSample with bottom-centre camera boxes (n, 7), their centres and 2D boxes."""
-    boxes3d = CameraInstance3DBoxes(torch.as_tensor(boxes, dtype=torch.float32).view(-1, 7))
+    """A Det3DDataSample with bottom-centre camera boxes (n, 7 | 9), their centres, 2D boxes."""
+    boxes = torch.as_tensor(boxes, dtype=torch.float32)
+    boxes = boxes.view(0, 7) if boxes.numel() == 0 else boxes
+    boxes3d = CameraInstance3DBoxes(boxes, box_dim=boxes.shape[1])
     labels = torch.as_tensor(labels, dtype=torch.long).view(-1)
     centers = _project(boxes3d.gravity_center, cam2img)
     corners = _project(boxes3d.corners, cam2img)
@@ -266,7 +268,9 @@ def nus_head(smoke_cfg, **kwargs):
 
 
 def nus_sample(labels, seed=0):
-    return make_sample(random_boxes(labels, NUS_DIMS, seed), labels, cam2img=K3)
+    """nuScenes-like: 3x3 cam2img and 9-D boxes (+ velocity) as NuScenesDataset gives."""
+    boxes = random_boxes(labels, NUS_DIMS, seed)
+    return make_sample(torch.cat([boxes, torch.ones(len(labels), 2)], 1), labels, cam2img=K3)
 
 
 def test_default_class_groups_are_the_six_nuscenes_groups(smoke_cfg):
@@ -337,13 +341,10 @@ def test_configuration_errors(smoke_cfg):
                           gaussian_radius_scale=0))
 
 
-def test_upstream_pipeline_on_real_kitti_frames(upstream_testdata, tmp_path, smoke_cfg):
-    """Metas exactly as upstream's pipeline + Det3DDataPreprocessor write them."""
+def _real_samples(dataset_cfg):
+    """Samples through the upstream SMOKE pipeline (at 320 x 96) and Det3DDataPreprocessor."""
     from mmdet3d.registry import DATASETS
     from mmengine.dataset import pseudo_collate
-
-    from mono3d_plugins.datasets import write_kitti_mono3d_infos
-    spec = write_kitti_mono3d_infos(tmp_path, upstream_testdata)
     pipeline = [dict(type='LoadImageFromFileMono3D'),
                 dict(type='LoadAnnotations3D', with_bbox=True, with_label=True,
                      with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True),
@@ -351,15 +352,24 @@ def test_upstream_pipeline_on_real_kitti_frames(upstream_testdata, tmp_path, smo
                 dict(type='Pack3DDetInputs', keys=['img', 'gt_bboxes', 'gt_bboxes_labels',
                                                    'gt_bboxes_3d', 'gt_labels_3d',
                                                    'centers_2d', 'depths'])]
-    dataset = DATASETS.build(dict(
-        type='KittiDataset', data_root=spec['data_root'], ann_file=spec['ann_file'],
-        data_prefix=spec['data_prefix'], pipeline=pipeline, load_type='fov_image_based',
-        modality=dict(use_lidar=False, use_camera=True), box_type_3d='Camera',
-        metainfo=dict(classes=['Pedestrian', 'Cyclist', 'Car']), test_mode=False))
+    dataset = DATASETS.build(dict(dataset_cfg, pipeline=pipeline, test_mode=False,
+                                  modality=dict(use_lidar=False, use_camera=True),
+                                  box_type_3d='Camera'))
     preprocessor = MODELS.build(dict(type='Det3DDataPreprocessor', mean=[123.675, 116.28, 103.53],
                                      std=[58.395, 57.12, 57.375], bgr_to_rgb=True,
                                      pad_size_divisor=32))
-    samples = preprocessor(pseudo_collate([dataset[0], dataset[1]]), True)['data_samples']
+    batch = pseudo_collate([dataset[i] for i in range(len(dataset))])
+    return preprocessor(batch, True)['data_samples']
+
+
+def test_upstream_pipeline_on_real_kitti_frames(upstream_testdata, tmp_path, smoke_cfg):
+    """Metas exactly as upstream's pipeline + Det3DDataPreprocessor write them."""
+    from mono3d_plugins.datasets import write_kitti_mono3d_infos
+    spec = write_kitti_mono3d_infos(tmp_path, upstream_testdata)
+    samples = _real_samples(dict(
+        type='KittiDataset', data_root=spec['data_root'], ann_file=spec['ann_file'],
+        data_prefix=spec['data_prefix'], load_type='fov_image_based',
+        metainfo=dict(classes=['Pedestrian', 'Cyclist', 'Car'])))
     assert [len(s.gt_instances_3d) for s in samples] == [1, 4]
     x = (features(2), )
     smoke, ipd = build_pair(smoke_cfg)
@@ -378,3 +388,24 @@ def test_upstream_pipeline_on_real_kitti_frames(upstream_testdata, tmp_path, smo
     total = losses['loss_cls'] + losses['loss_bbox']
     assert torch.isfinite(total)
     total.backward()
+
+
+def test_upstream_pipeline_on_real_nuscenes_camera(upstream_testdata, tmp_path, smoke_cfg):
+    """The default head (six groups, ORC) on the real CAM_BACK_LEFT sample (9-D boxes, 3x3 K)."""
+    from mono3d_plugins.datasets import write_nuscenes_mono3d_infos
+    spec = write_nuscenes_mono3d_infos(tmp_path, upstream_testdata)
+    samples = _real_samples(dict(
+        type='NuScenesDataset', data_root=spec['data_root'], ann_file=spec['ann_file'],
+        data_prefix=spec['data_prefix'], load_type='mv_image_based', use_valid_flag=True,
+        metainfo=dict(classes=list(NUS_CLASSES))))
+    assert samples[0].gt_instances_3d.bboxes_3d.tensor.shape == (5, 9)
+    assert np.asarray(samples[0].metainfo['cam2img']).shape == (3, 3)
+    head = nus_head(smoke_cfg, gaussian_radius_scale=2.0)
+    x = (features(1), )
+    losses = head.loss(x, samples)
+    total = losses['loss_cls'] + losses['loss_bbox']
+    assert torch.isfinite(total) and losses['loss_bbox'] > 0
+    total.backward()
+    with torch.no_grad():
+        pred = head.predict(x, samples)[0]
+    assert len(pred.scores_3d) > 0 and (pred.scores_3d <= 1).all()

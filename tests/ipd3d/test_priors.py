@@ -90,7 +90,7 @@ def test_config_snippet_builds_a_smoke_coder(info_file):
     from mmdet3d.registry import TASK_UTILS
     priors = compute_smoke_priors(info_file, ['car', 'truck', 'pedestrian'])
     snippet = smoke_coder_config(priors, decimals=3)
-    assert '# pedestrian: 2 boxes' in snippet
+    assert '# pedestrian; boxes: 2' in snippet and '# z mean, std; boxes: 6' in snippet
     scope = {}
     exec(snippet, scope)
     coder = TASK_UTILS.build(scope['bbox_coder'])
@@ -135,8 +135,8 @@ def test_real_nuscenes_sample(upstream_testdata, tmp_path):
 
 
 @pytest.mark.xfail(strict=True, reason='write_nuscenes_mono3d_infos copies the old COCO '
-                   "bbox_cam3d dims, nuScenes' (w, l, h), into v2 bbox_3d[3:6], which "
-                   'mmdet3d 1.x writes as (l, h, w)')
+                   "bbox_cam3d (nuScenes' w, l, h and yaw) into v2 bbox_3d, which mmdet3d 1.x "
+                   'writes as (l, h, w) and -yaw')
 def test_real_nuscenes_pedestrian_prior_is_tallest_along_h(upstream_testdata, tmp_path):
     spec = write_nuscenes_mono3d_infos(tmp_path, upstream_testdata)
     length, height, width = compute_smoke_priors(spec['ann_file'], ['pedestrian'])['base_dims'][0]
