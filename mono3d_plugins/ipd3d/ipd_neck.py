@@ -93,6 +93,14 @@ def sample_label(index: int, metainfo: dict) -> str:
     return f'batch sample {index}' + (f' ({where})' if where is not None else '')
 
 
+def _ground_truth(sample: Det3DDataSample):
+    """``(gt_instances_3d, gt_instances)`` of a sample, None where absent or empty."""
+    gt_3d = sample.gt_instances_3d if 'gt_instances_3d' in sample else None
+    gt_2d = sample.gt_instances if 'gt_instances' in sample else None
+    return (gt_3d if gt_3d is not None and len(gt_3d.keys()) else None,
+            gt_2d if gt_2d is not None and len(gt_2d.keys()) else None)
+
+
 def _invertible(mat: np.ndarray, where: str, key: str) -> np.ndarray:
     if mat.shape != (3, 3) or not np.isfinite(mat).all() or abs(np.linalg.det(mat)) < 1e-12:
         raise CameraInputError(
@@ -147,12 +155,12 @@ class IPDNeck(BaseModule):
         feats = tuple(feats)
         self._check_batch(feats, batch_data_samples)
         sizes = [tuple(feat.shape[-2:]) for feat in feats]
-        plans = [self._plan(i, sample.metainfo, sizes)
-                 for i, sample in enumerate(batch_data_samples)]
+        # every sample is checked before any is changed
+        plans = [self._plan(i, sample, sizes) for i, sample in enumerate(batch_data_samples)]
         outs = tuple(self._warp_level(feat, [plan.feature_affines[level] for plan in plans])
                      for level, feat in enumerate(feats))
-        for i, (sample, plan) in enumerate(zip(batch_data_samples, plans)):
-            self._update_sample(i, sample, plan)
+        for sample, plan in zip(batch_data_samples, plans):
+            self._update_sample(sample, plan)
         return outs
 
     @staticmethod
@@ -196,11 +204,17 @@ class IPDNeck(BaseModule):
                 levels = [np.diag([w / w0, h / h0, 1.0]) @ level0 for h, w in sizes]
         return levels, np.linalg.inv(input_to_level0) @ levels[0]
 
-    def _plan(self, index: int, meta: dict, sizes: List[Tuple[int, int]]) -> _SamplePlan:
+    def _plan(self, index: int, sample: Det3DDataSample,
+              sizes: List[Tuple[int, int]]) -> _SamplePlan:
+        meta = sample.metainfo
         where = sample_label(index, meta)
         if meta.get('cam2img') is None:
             raise CameraInputError(f'{where}: metainfo has no cam2img (IPD needs the '
                                    'intrinsics of every sample)')
+        gt_3d, gt_2d = _ground_truth(sample)
+        if gt_3d is not None and gt_2d is not None and len(gt_3d) != len(gt_2d):
+            raise ValueError(f'{where}: gt_instances ({len(gt_2d)}) and gt_instances_3d '
+                             f'({len(gt_3d)}) disagree on the number of instances')
         levels, to_input = self._level_maps(where, meta, sizes)
         center = None
         if self.center == 'image_center':
@@ -234,7 +248,7 @@ class IPDNeck(BaseModule):
         return out
 
     @staticmethod
-    def _update_sample(index: int, sample: Det3DDataSample, plan: _SamplePlan) -> None:
+    def _update_sample(sample: Det3DDataSample, plan: _SamplePlan) -> None:
         meta = sample.metainfo
         updates = dict(cam2img=like(meta['cam2img'], plan.cam2img))
         if meta.get('ipd_affine') is None:
@@ -243,24 +257,19 @@ class IPDNeck(BaseModule):
             updates['ipd_affine'] = plan.affine @ np.asarray(meta['ipd_affine'], np.float64)
         sample.set_metainfo(updates)
 
-        gt_3d = sample.gt_instances_3d if 'gt_instances_3d' in sample else None
-        gt_2d = sample.gt_instances if 'gt_instances' in sample else None
+        gt_3d, gt_2d = _ground_truth(sample)
         centers = gt_3d.centers_2d if gt_3d is not None and 'centers_2d' in gt_3d else None
         bboxes = gt_2d.bboxes if gt_2d is not None and 'bboxes' in gt_2d else None
         if centers is None and bboxes is None:
             return
-        if centers is not None and bboxes is not None and len(gt_3d) != len(gt_2d):
-            raise ValueError(
-                f'{sample_label(index, meta)}: gt_instances ({len(gt_2d)}) and '
-                f'gt_instances_3d ({len(gt_3d)}) disagree on the number of instances')
         bboxes_v, centers_v, keep = warp_instances_2d(plan.input_affine, meta['img_shape'],
                                                       bboxes, centers)
         if centers is not None:
             gt_3d.centers_2d = centers_v.to(centers.dtype)
         if bboxes is not None:
             gt_2d.bboxes = bboxes_v.to(bboxes.dtype)
-        if not bool(keep.all()):
-            if gt_3d is not None and len(gt_3d) == len(keep):
+        if not bool(keep.all()):  # both hold the same instances (checked in _plan)
+            if gt_3d is not None:
                 sample.gt_instances_3d = gt_3d[keep]
-            if gt_2d is not None and len(gt_2d) == len(keep):
+            if gt_2d is not None:
                 sample.gt_instances = gt_2d[keep]

@@ -330,6 +330,12 @@ def test_bad_inputs_raise_naming_the_sample():
         neck()(feats, [sample(NUS_BACK), singular])
     with pytest.raises(ValueError, match='level 0 must be a'):
         neck()((feats[0][0],), [sample(NUS_BACK)])
+    first, mismatched = sample(NUS_BACK), sample(NUS_BACK)
+    mismatched.gt_instances = InstanceData(bboxes=torch.zeros(2, 4), labels=torch.zeros(2))
+    mismatched.gt_instances_3d = InstanceData(centers_2d=torch.zeros(3, 2))
+    with pytest.raises(ValueError, match='batch sample 1 .*disagree on the number'):
+        neck()(feats, [first, mismatched])
+    assert 'ipd_affine' not in first.metainfo  # checked before any sample is changed
     with pytest.raises(ValueError, match='batch size'):
         neck()((feats[0], feats[0][:1]), [sample(NUS_BACK), sample(NUS_BACK)])
     for kwargs in (dict(center='middle'), dict(virtual_focal=-1.0),
