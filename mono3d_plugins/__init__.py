@@ -42,8 +42,19 @@ def check_mm_stack():
 
 check_mm_stack()
 
-from . import compat  # noqa: E402  (patches must precede model building)
-from . import datasets, evaluation, geometry, synthetic  # noqa: E402,F401
+from . import _config_scope  # noqa: E402
+
+_config_scope.install()  # `mono3d_plugins::` config paths (see _config_scope)
+
+from . import (  # noqa: E402,F401
+    compat,  # noqa: E402  (patches must precede model building)
+    datasets,
+    evaluation,
+    geometry,
+    ipd3d,  # noqa: E402,F401  (paper rooms last: they use the floors above)
+    registry,
+    synthetic,
+)
 
 __all__ = ['__version__', 'check_mm_stack', 'compat', 'datasets', 'evaluation',
-           'geometry', 'synthetic']
+           'geometry', 'ipd3d', 'registry', 'synthetic']

@@ -8,9 +8,10 @@ import pytest
 from mmengine.config import Config
 
 import mono3d_plugins
+from mono3d_plugins.cli.mm_tools import package_config
 
 ROOT = Path(__file__).resolve().parents[1]
-QUICKSTART = 'mono3d_plugins::quickstart/smoke_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py'
+QUICKSTART = str(package_config('quickstart/smoke_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py'))
 
 
 def test_version_gate_names_what_to_install(monkeypatch):
@@ -37,15 +38,36 @@ def test_version_gate_missing_package(monkeypatch):
         mono3d_plugins.check_mm_stack()
 
 
-def test_custom_imports_registers_plugins_in_a_fresh_process():
-    code = ('from mmengine.config import Config; from mmdet3d.registry import DATASETS; '
-            f'cfg = Config.fromfile({QUICKSTART!r}); '
-            'assert cfg.custom_imports.imports == ["mono3d_plugins"]; '
-            'assert DATASETS.get("KittiMono3DDataset") is not None; print("ok")')
+def test_user_config_inherits_package_bases_under_upstream_tools(tmp_path):
+    """A user's config outside the package: `mono3d_plugins::` bases resolve in a fresh
+    interpreter *before* custom_imports runs (mono3d_plugins.pth start-up hook), and the
+    modules they name build (the `mono3d_plugins` scope falls back to mmdet3d's registries)."""
+    (tmp_path / 'user_cfg.py').write_text(
+        "_base_ = ['mmdet3d::_base_/default_runtime.py',\n"
+        "          'mono3d_plugins::_base_/datasets/synthetic-kitti-mono3d.py']\n"
+        "custom_imports = dict(imports=['mono3d_plugins'], allow_failed_imports=False)\n")
+    code = (
+        'import sys\n'
+        'from mmengine.config import Config\n'
+        f'cfg = Config.fromfile({str(tmp_path / "user_cfg.py")!r})\n'
+        'from mmdet3d.registry import DATASETS, METRICS\n'
+        'from mmengine.registry import init_default_scope\n'
+        'init_default_scope(cfg.default_scope)\n'
+        'from mono3d_plugins.datasets import write_kitti_mono3d_infos\n'
+        f'spec = write_kitti_mono3d_infos({str(tmp_path)!r})\n'
+        'ds_cfg = cfg.train_dataloader.dataset\n'
+        'assert ds_cfg["_scope_"] == "mono3d_plugins"\n'
+        'ds_cfg.update(data_root=spec["data_root"], ann_file=spec["ann_file"],\n'
+        '              data_prefix=spec["data_prefix"])\n'
+        'ds = DATASETS.build(ds_cfg)\n'
+        'assert type(ds).__name__ == "KittiMono3DDataset" and len(ds) == 2\n'
+        'assert tuple(ds[0]["inputs"]["img"].shape) == (3, 384, 1280)\n'
+        'print("ok")\n')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         cwd=ROOT / 'tests')
-    assert out.returncode == 0, out.stderr
+                         cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.strip().endswith('ok')
+    assert 'not installed' not in out.stdout + out.stderr
 
 
 def test_quickstart_config_inherits_upstream_smoke():

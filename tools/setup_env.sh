@@ -33,9 +33,6 @@ if ! "$PY" -c 'import torch' 2>/dev/null; then
   "${PIP[@]}" install -q "torch==2.13.0"
 fi
 
-# Build tools that mmcv 2.1.0's setup.py needs (it imports pkg_resources).
-"${PIP[@]}" install -q "setuptools<70" wheel ninja psutil "numpy==1.26.4"
-
 mkdir -p "$WHEELS"
 TORCH_TAG="$("$PY" -c 'import torch; print(torch.__version__.replace("+", "_"))')"
 MMCV_DIR="$WHEELS/torch-$TORCH_TAG"
@@ -43,6 +40,9 @@ if ! ls "$MMCV_DIR"/mmcv-2.1.0-*.whl >/dev/null 2>&1; then
   say "building mmcv 2.1.0 with compiled ops from source into $MMCV_DIR"
   say "this takes about 13 minutes on 2 cores and happens once per machine; compiler progress follows"
   mkdir -p "$MMCV_DIR"
+  # Build tools of mmcv 2.1.0's setup.py (it imports pkg_resources, gone in setuptools 70+
+  # for that use); the final install step below moves setuptools to 80.x.
+  "${PIP[@]}" install -q "setuptools<70" wheel ninja psutil "numpy==1.26.4"
   tmp="$(mktemp -d)"
   MMCV_WITH_OPS=1 MAX_JOBS="${MAX_JOBS:-$(nproc)}" "${PIP[@]}" wheel --no-build-isolation \
     --no-deps -w "$tmp" "mmcv==2.1.0" -v 2>&1 | grep --line-buffered -E '^\[[0-9]+/[0-9]+\]|error|Error|Successfully' || true
@@ -56,7 +56,10 @@ if ! "$PY" -c 'import mmcv, mmcv.ops; assert mmcv.__version__ == "2.1.0"' 2>/dev
 fi
 
 say "installing mmdet 3.3.0, mmdet3d 1.4.0 and mono3d_plugins[test] (editable)"
-"${PIP[@]}" install -q "mmengine==0.10.7" "mmdet==3.3.0" "mmdet3d==1.4.0" -e "$ROOT[test]" "numpy==1.26.4"
+# setuptools 80.x: torch 2.13 wants >= 77.0.3, mmengine's `pkg::` config lookup needs
+# pkg_resources, removed in setuptools 81.
+"${PIP[@]}" install -q "mmengine==0.10.7" "mmdet==3.3.0" "mmdet3d==1.4.0" -e "$ROOT[test]" \
+  "numpy==1.26.4" "setuptools==80.9.0"
 "$PY" -c 'import mono3d_plugins, mmdet3d; print("mono3d_plugins", mono3d_plugins.__version__, "on mmdet3d", mmdet3d.__version__)'
 echo "$want" > "$STAMP"
 say "done"

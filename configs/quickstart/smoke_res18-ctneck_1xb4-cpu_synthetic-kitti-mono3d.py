@@ -3,11 +3,16 @@
 # mmdet's CenterNet deconvolution neck (no DCN; mmcv's CPU DCN is very slow), input
 # 640x192, trained from scratch on the synthetic KITTI-like world and evaluated with
 # KittiMetric (CPU rotated IoU from mono3d_plugins.evaluation).
-_base_ = [
-    'mmdet3d::smoke/smoke_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d.py',
-    'mono3d_plugins::_base_/datasets/synthetic-kitti-mono3d.py',
-]
+# The data: the synthetic world's KITTI-preset infos (same keys as
+# `mono3d_plugins::_base_/datasets/synthetic-kitti-mono3d.py`, which composes with
+# model-only bases; mmengine forbids two bases defining the same dataset keys).
+_base_ = ['mmdet3d::smoke/smoke_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d.py']
 custom_imports = dict(imports=['mono3d_plugins'], allow_failed_imports=False)
+
+data_root = '{{$MONO3D_SYNTH_ROOT:data/synthetic/}}'
+synth_camera = 'kitti'
+synth_data = dict(type='KittiMono3DDataset', data_root=data_root,
+                  data_prefix=dict(img=f'images/{synth_camera}'))
 
 img_scale = (640, 192)
 model = dict(
@@ -47,9 +52,17 @@ test_pipeline = [
     dict(type='AffineResize', img_scale=img_scale, down_ratio=4),
     dict(type='Pack3DDetInputs', keys=['img']),
 ]
-train_dataloader = dict(batch_size=4, num_workers=1, dataset=dict(pipeline=train_pipeline))
-val_dataloader = dict(num_workers=1, dataset=dict(pipeline=test_pipeline))
+train_dataloader = dict(
+    batch_size=4, num_workers=1,
+    dataset=dict(**synth_data, ann_file=f'{synth_camera}_infos_train.pkl',
+                 pipeline=train_pipeline))
+val_dataloader = dict(
+    num_workers=1,
+    dataset=dict(**synth_data, ann_file=f'{synth_camera}_infos_val.pkl',
+                 pipeline=test_pipeline))
 test_dataloader = val_dataloader
+val_evaluator = dict(ann_file=data_root + f'{synth_camera}_infos_val.pkl')
+test_evaluator = val_evaluator
 
 max_epochs = 12
 train_cfg = dict(type='EpochBasedTrainLoop', max_epochs=max_epochs, val_interval=max_epochs)
@@ -58,7 +71,8 @@ param_scheduler = [
     dict(type='MultiStepLR', begin=0, end=max_epochs, by_epoch=True,
          milestones=[int(max_epochs * 0.8)], gamma=0.1),
 ]
-optim_wrapper = dict(optimizer=dict(type='Adam', lr=1e-3), clip_grad=dict(max_norm=35.0))
+optim_wrapper = dict(_delete_=True, type='OptimWrapper', optimizer=dict(type='Adam', lr=1e-3),
+                     clip_grad=dict(max_norm=35.0))
 
 default_hooks = dict(logger=dict(type='LoggerHook', interval=10),
                      checkpoint=dict(type='CheckpointHook', interval=max_epochs))

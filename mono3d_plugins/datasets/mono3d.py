@@ -10,7 +10,7 @@ These subclasses keep upstream's behaviour and outputs and raise
 sample and the key instead.
 """
 import os.path as osp
-from typing import List, Union
+from typing import List, Optional, Union
 
 from mmdet3d.datasets import KittiDataset, NuScenesDataset
 from mmdet3d.registry import DATASETS
@@ -80,17 +80,19 @@ class NuScenesMono3DDataset(NuScenesDataset):
     """``NuScenesDataset`` in ``mv_image_based`` mode that validates each camera.
 
     Same arguments as :class:`mmdet3d.datasets.NuScenesDataset`; defaults to
-    ``load_type='mv_image_based'``, ``box_type_3d='Camera'`` and the camera
-    modality. A frame without ``cam_instances`` raises instead of silently
-    becoming six samples without targets.
+    ``load_type='mv_image_based'``, ``box_type_3d='Camera'``, the camera modality and
+    ``use_valid_flag=True`` (camera instances carry ``bbox_3d_isvalid``, as in
+    upstream's nuScenes mono3d configs). A frame without ``cam_instances`` raises
+    instead of silently becoming six samples without targets.
     """
 
     def __init__(self, *args, load_type: str = 'mv_image_based', box_type_3d: str = 'Camera',
-                 modality: dict = dict(use_camera=True, use_lidar=False),
+                 modality: Optional[dict] = None, use_valid_flag: bool = True,
                  check_images: bool = True, **kwargs):
         self.check_images = check_images
         super().__init__(*args, load_type=load_type, box_type_3d=box_type_3d,
-                         modality=modality, **kwargs)
+                         modality=modality or dict(use_camera=True, use_lidar=False),
+                         use_valid_flag=use_valid_flag, **kwargs)
 
     def parse_data_info(self, info: dict) -> Union[dict, List[dict]]:
         where = f'{self.ann_file} sample {info.get("sample_idx", "?")}'

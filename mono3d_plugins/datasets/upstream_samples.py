@@ -57,21 +57,31 @@ def _require_testdata(root: Optional[os.PathLike]) -> Path:
     return root
 
 
-def _coco_instance(ann: dict, gravity_center: bool) -> dict:
-    """Convert one old COCO-style mono3d annotation into a v2 camera instance.
+def _coco_instance(ann: dict, dataset: str, cam2img=None) -> dict:
+    """Convert one old (mmdet3d 0.x) COCO-style mono3d annotation into a v2 camera instance.
 
-    ``bbox_cam3d`` there is ``[x, y, z, l, h, w, ry]`` about the gravity centre;
-    KITTI v2 camera boxes use the bottom centre (``y + h / 2``), nuScenes v2
-    camera instances keep the gravity centre.
+    ``bbox_cam3d`` there is ``[x, y, z, d0, d1, d2, ry]`` about the gravity centre and
+    ``center2d`` is ``[u, v, depth]``. v2 differs per dataset:
+
+    - KITTI: dims are already (l, h, w); the centre is in the coordinates of camera 2
+      (``K^-1 P2[:, 3]`` added to the rectified camera-0 frame that v2 uses with
+      ``cam2img = P2``) and v2 boxes use the bottom centre (``y + h / 2``).
+    - nuScenes: dims are (w, l, h) and the yaw has the opposite sign; v2 camera
+      instances use (l, h, w), ``-yaw`` and keep the gravity centre (mmdet3d 1.x's
+      ``nuscenes_converter``).
     """
     x1, y1, w, h = ann['bbox']
     box3d = np.asarray(ann['bbox_cam3d'], dtype=np.float64)
-    if not gravity_center:
+    if dataset == 'kitti':
+        P = np.asarray(cam2img, dtype=np.float64)
+        box3d[:3] -= np.linalg.solve(P[:3, :3], P[:3, 3])
         box3d[1] += box3d[4] / 2.0
-    inst = dict(bbox=[x1, y1, x1 + w, y1 + h], bbox_label=ann['category_id'],
+    else:
+        box3d[3:6] = box3d[[4, 5, 3]]
+        box3d[6] = -box3d[6]
+    return dict(bbox=[x1, y1, x1 + w, y1 + h], bbox_label=ann['category_id'],
                 bbox_3d=box3d.tolist(), bbox_label_3d=ann['category_id'],
                 center_2d=list(ann['center2d'][:2]), depth=float(ann['center2d'][2]))
-    return inst
 
 
 def write_kitti_mono3d_infos(out_dir: os.PathLike, root: Optional[os.PathLike] = None) -> dict:
@@ -106,7 +116,7 @@ def write_kitti_mono3d_infos(out_dir: os.PathLike, root: Optional[os.PathLike] =
     cam2img = np.asarray(image['cam_intrinsic'])
     cam_instances = []
     for ann in coco['annotations']:
-        inst = _coco_instance(ann, gravity_center=False)
+        inst = _coco_instance(ann, 'kitti', cam2img)
         inst.update(truncated=0.0, occluded=0, difficulty=0,
                     alpha=_observation_angle(inst['bbox_3d']))
         cam_instances.append(inst)
@@ -163,7 +173,7 @@ def write_nuscenes_mono3d_infos(out_dir: os.PathLike,
     for ann in coco['annotations']:
         if ann['image_id'] != image['id']:
             continue
-        inst = _coco_instance(ann, gravity_center=True)
+        inst = _coco_instance(ann, 'nuscenes')
         velocity = ann['velo_cam3d'] if isinstance(ann['velo_cam3d'], list) else [0.0, 0.0]
         inst.update(velocity=list(velocity), attr_label=max(ann['attribute_id'], 0),
                     bbox_3d_isvalid=True)

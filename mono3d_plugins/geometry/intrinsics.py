@@ -33,17 +33,17 @@ def check_cam2img(cam2img: Optional[ArrayLike], where: str = 'sample',
             its focal lengths ``fx = P[0, 0]`` / ``fy = P[1, 1]`` are not positive.
     """
     if cam2img is None:
-        raise CameraInputError(f'{where}: key {key!r} is missing')
+        raise CameraInputError(f'{where}: key {key} is missing')
     mat = np.asarray(cam2img, dtype=np.float64)
     if mat.shape not in ((3, 3), (3, 4), (4, 4)):
         raise CameraInputError(
-            f'{where}: {key!r} must be 3x3, 3x4 or 4x4, got shape {mat.shape}')
+            f'{where}: {key} must be 3x3, 3x4 or 4x4, got shape {mat.shape}')
     if not np.isfinite(mat).all():
-        raise CameraInputError(f'{where}: {key!r} has non-finite entries: {mat.tolist()}')
+        raise CameraInputError(f'{where}: {key} has non-finite entries: {mat.tolist()}')
     fx, fy = mat[0, 0], mat[1, 1]
     if fx <= 0 or fy <= 0:
         raise CameraInputError(
-            f'{where}: {key!r} has a non-positive focal length (fx={fx}, fy={fy})')
+            f'{where}: {key} has a non-positive focal length (fx={fx}, fy={fy})')
     return mat
 
 

@@ -6,11 +6,10 @@ statistics legitimately stay per rank.
 import os
 
 import torch
+from mmdet3d.registry import HOOKS
 from mmengine.dist import get_rank
 from mmengine.hooks import Hook
 from mmengine.model import is_model_wrapper
-
-from mmdet3d.registry import HOOKS
 
 
 @HOOKS.register_module()

@@ -41,7 +41,9 @@ def test_valid_kitti_infos_equal_upstream(kitti_spec):
         data_prefix=kitti_spec['data_prefix'], pipeline=[], modality=MODALITY,
         load_type='fov_image_based', box_type_3d='Camera',
         metainfo=dict(classes=['Pedestrian', 'Cyclist', 'Car'])))
-    for a, b in zip(ours, upstream):
+    assert len(ours) == len(upstream) == 2
+    for i in range(len(ours)):
+        a, b = ours.get_data_info(i), upstream.get_data_info(i)
         assert a['img_path'] == b['img_path']
         np.testing.assert_array_equal(a['ann_info']['gt_bboxes_3d'].tensor,
                                       b['ann_info']['gt_bboxes_3d'].tensor)
@@ -49,7 +51,7 @@ def test_valid_kitti_infos_equal_upstream(kitti_spec):
 
 @pytest.mark.parametrize('edit, message', [
     (lambda dl: dl[1]['images']['CAM2'].pop('cam2img'),
-     r"sample 7: key images\['CAM2'\]\[cam2img\]' is missing"),
+     r"sample 7: key images\['CAM2'\]\[cam2img\] is missing"),
     (lambda dl: dl[1]['images']['CAM2'].__setitem__('cam2img', np.full((4, 4), np.inf).tolist()),
      r'sample 7: .*non-finite'),
     (lambda dl: dl[1]['images']['CAM2']['cam2img'][0].__setitem__(0, 0.0),
@@ -74,7 +76,7 @@ def test_nuscenes_frame_without_cam_instances_is_rejected(upstream_testdata, tmp
     upstream = DATASETS.build(dict(copy.deepcopy(cfg), type='NuScenesDataset',
                                    load_type='mv_image_based', box_type_3d='Camera',
                                    modality=MODALITY, use_valid_flag=True))
-    assert len(upstream[0]['ann_info']['gt_labels_3d']) == 0  # the silent failure
+    assert len(upstream.get_data_info(0)['ann_info']['gt_labels_3d']) == 0  # silent failure
     with pytest.raises(CameraInputError,
                        match=r"sample 0: key cam_instances\['CAM_BACK_LEFT'\] is missing"):
         DATASETS.build(dict(cfg, type='NuScenesMono3DDataset'))

@@ -1,14 +1,15 @@
 """Upstream datasets and the upstream SMOKE pipeline / model on the real KITTI and nuScenes
 samples of mmdet3d's test data (read in place from ../shared/upstream_testdata)."""
+import os.path as osp
+
 import numpy as np
 import pytest
 import torch
 from mmengine.config import Config
-from mmengine.registry import init_default_scope
 
 from mono3d_plugins.datasets import write_kitti_mono3d_infos, write_nuscenes_mono3d_infos
 
-SMOKE_CFG = 'mmdet3d::smoke/smoke_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d.py'
+SMOKE_CFG = 'smoke/smoke_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d.py'
 
 
 def _project(points, cam2img):
@@ -19,9 +20,26 @@ def _project(points, cam2img):
     return hom[:, :2] / hom[:, 2:3]
 
 
+def _raw_sample(dataset, i):
+    """The pipeline's output without Pack3DDetInputs (train-mode __getitem__ needs it)."""
+    return dataset.pipeline(dataset.get_data_info(i))
+
+
+def _assert_corner_hull_matches_2d_boxes(boxes, cam2img, bboxes_2d, img_shape, tol):
+    """The 2D hull of the projected 3D corners matches the annotated 2D box: checks the
+    dimension order and the yaw sign of the converted boxes, not only their centres."""
+    corners = boxes.corners.numpy().reshape(-1, 3)
+    uv = _project(corners, cam2img).reshape(len(boxes), 8, 2)
+    hull = np.concatenate([uv.min(1), uv.max(1)], axis=1)
+    hull[:, [0, 2]] = hull[:, [0, 2]].clip(0, img_shape[1])
+    hull[:, [1, 3]] = hull[:, [1, 3]].clip(0, img_shape[0])
+    np.testing.assert_allclose(hull, bboxes_2d, atol=tol)
+
+
 @pytest.fixture(scope='module')
 def smoke_cfg():
-    return Config.fromfile(SMOKE_CFG)
+    import mmdet3d
+    return Config.fromfile(osp.join(osp.dirname(mmdet3d.__file__), '.mim', 'configs', SMOKE_CFG))
 
 
 def _kitti_dataset(upstream_testdata, tmp_path, pipeline, dataset_type='KittiDataset'):
@@ -41,9 +59,9 @@ def test_real_kitti_frames_load_and_centres_project(upstream_testdata, tmp_path,
                      with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True)]
     dataset = _kitti_dataset(upstream_testdata, tmp_path, pipeline, dataset_type)
     assert len(dataset) == 2
-    seen = {}
+    labels = []
     for i in range(len(dataset)):
-        res = dataset[i]
+        res = _raw_sample(dataset, i)
         boxes = res['gt_bboxes_3d']
         assert res['img'].shape[:2] == (res['images']['CAM2']['height'],
                                         res['images']['CAM2']['width'])
@@ -52,12 +70,14 @@ def test_real_kitti_frames_load_and_centres_project(upstream_testdata, tmp_path,
         proj = _project(boxes.gravity_center.numpy(), res['cam2img'])
         np.testing.assert_allclose(proj, res['centers_2d'], atol=1.0)
         np.testing.assert_allclose(boxes.gravity_center[:, 2].numpy(), res['depths'], atol=0.05)
+        _assert_corner_hull_matches_2d_boxes(boxes, res['cam2img'], res['gt_bboxes'],
+                                             res['img'].shape, tol=12.0)
         # the 2D boxes contain the projected centres
         b = res['gt_bboxes']
         assert ((proj[:, 0] >= b[:, 0]) & (proj[:, 0] <= b[:, 2]) & (proj[:, 1] >= b[:, 1])
                 & (proj[:, 1] <= b[:, 3])).all()
-        seen[res['sample_idx']] = res['gt_labels_3d'].tolist()
-    assert seen == {0: [0], 7: [2, 2, 2, 0]}  # 1 pedestrian; 3 cars + 1 pedestrian
+        labels.append(res['gt_labels_3d'].tolist())
+    assert labels == [[0], [2, 2, 2, 1]]  # 000000: a pedestrian; 000007: 3 cars, a cyclist
 
 
 def test_upstream_smoke_pipeline_and_model_on_real_kitti(upstream_testdata, tmp_path,
@@ -101,12 +121,14 @@ def test_real_nuscenes_back_left_loads(upstream_testdata, tmp_path):
             modality=dict(use_lidar=False, use_camera=True), box_type_3d='Camera',
             use_valid_flag=True, metainfo=dict(classes=classes), test_mode=False))
         assert len(dataset) == 1
-        res = dataset[0]
+        res = _raw_sample(dataset, 0)
         assert res['img'].shape == (900, 1600, 3)
         boxes = res['gt_bboxes_3d']
         assert len(boxes) == 5 and boxes.tensor.shape[1] == 9  # + velocity
         proj = _project(boxes.gravity_center.numpy(), res['cam2img'])
         np.testing.assert_allclose(proj, res['centers_2d'], atol=1.0)
+        _assert_corner_hull_matches_2d_boxes(boxes, res['cam2img'], res['gt_bboxes'],
+                                             res['img'].shape, tol=8.0)
         assert sorted(res['gt_labels_3d'].tolist()) == [7, 7, 8, 8, 8]
 
 

@@ -14,7 +14,7 @@ def test_check_cam2img_accepts_all_mmdet3d_shapes():
 
 
 @pytest.mark.parametrize('bad, message', [
-    (None, "'cam2img' is missing"),
+    (None, 'key cam2img is missing'),
     ([[1.0, 2.0]], 'must be 3x3'),
     ([[np.nan, 0, 1], [0, 1, 1], [0, 0, 1]], 'non-finite'),
     ([[0.0, 0, 1], [0, 700, 1], [0, 0, 1]], 'non-positive focal length'),

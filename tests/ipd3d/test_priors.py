@@ -126,7 +126,9 @@ def test_real_nuscenes_sample(upstream_testdata, tmp_path):
     boxes = _coco_boxes(upstream_testdata, classes)
     assert priors['num_instances'] == [2, 3]
     for name, dims in zip(classes, priors['base_dims']):
-        np.testing.assert_allclose(dims, np.mean([b[3:6] for n, b in boxes if n == name], 0))
+        # COCO stores nuScenes' (w, l, h); v2 and the priors use (l, h, w)
+        np.testing.assert_allclose(
+            dims, np.mean([np.asarray(b)[[4, 5, 3]] for n, b in boxes if n == name], 0))
     depths = [b[2] for _, b in boxes]
     np.testing.assert_allclose(priors['base_depth'], [np.mean(depths), np.std(depths)])
     assert 13 < priors['base_depth'][0] < 17  # all five objects are 14.8 - 15.6 m away
@@ -134,9 +136,6 @@ def test_real_nuscenes_sample(upstream_testdata, tmp_path):
         compute_smoke_priors(spec['ann_file'], ['car', 'pedestrian'])
 
 
-@pytest.mark.xfail(strict=True, reason='write_nuscenes_mono3d_infos copies the old COCO '
-                   "bbox_cam3d (nuScenes' w, l, h and yaw) into v2 bbox_3d, which mmdet3d 1.x "
-                   'writes as (l, h, w) and -yaw')
 def test_real_nuscenes_pedestrian_prior_is_tallest_along_h(upstream_testdata, tmp_path):
     spec = write_nuscenes_mono3d_infos(tmp_path, upstream_testdata)
     length, height, width = compute_smoke_priors(spec['ann_file'], ['pedestrian'])['base_dims'][0]

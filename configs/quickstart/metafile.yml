@@ -1,0 +1,20 @@
+Collections:
+  - Name: Quickstart
+    Metadata:
+      Training Data: mono3d_plugins synthetic world (KITTI-like camera)
+      Architecture:
+        - SMOKE
+        - ResNet-18
+    README: README.md
+
+Models:
+  - Name: smoke_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d
+    In Collection: Quickstart
+    Config: configs/quickstart/smoke_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py
+    Metadata:
+      Training Resources: 1x CPU (2 cores)
+    Results:
+      - Task: 3D Object Detection
+        Dataset: synthetic-kitti
+        Metrics: {}
+    Weights: null

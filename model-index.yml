@@ -1,0 +1,2 @@
+Import:
+  - configs/quickstart/metafile.yml
