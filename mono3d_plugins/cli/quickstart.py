@@ -46,9 +46,10 @@ def ensure_data(data_dir: Path, frames: int, val_frames: int, seed: int) -> None
 
 
 def latest_metrics(run_dir: Path) -> dict:
-    """The last logged scalars that contain KITTI metrics, from mmengine's json logs."""
+    """The last logged scalars that contain KITTI metrics, from mmengine's json logs
+    (``<timestamp>/<timestamp>.json`` of a test run, ``vis_data/*.json`` of training)."""
     found = {}
-    for log in sorted(run_dir.glob('*/vis_data/*.json')):
+    for log in sorted([*run_dir.glob('*/*.json'), *run_dir.glob('*/vis_data/*.json')]):
         for line in log.read_text().splitlines():
             record = json.loads(line)
             if any('KITTI' in k for k in record):
