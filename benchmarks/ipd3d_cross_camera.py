@@ -1,0 +1,257 @@
+"""IPD3D's core claim, measured on the synthetic world: intrinsic bias and its removal.
+
+Train a SMOKE-style baseline and the same model with IPD (feature-level virtual camera,
+Phi = 1000) on images of one camera (``nus_front``, f = 1266 px), same seed, same budget,
+each with mmdet3d's own ``tools/train.py``; then test both on that camera and on unseen ones
+(``nus_rear``, f = 809 px; ``kitti``, f = 721 px). Geometry predicts (IPD3D paper, III.B.1)
+that the baseline's depth on a camera of focal f' is biased by about f_train / f' (objects look
+smaller, so they are placed farther), and that IPD removes most of that bias.
+
+Per test camera it reports, for ground-truth objects matched to a prediction in the *image*
+(nearest projected centre within half the 2D box diagonal; image-space matching keeps
+objects whose depth is badly wrong, which 3D matching would drop): the median depth ratio
+z_pred / z_gt, the mean depth error |dz| and the mean abs-rel depth error |dz| / z; and from
+:class:`mono3d_plugins.evaluation.CameraGroupMetric` (nuScenes definitions): mAP and ATE.
+Writes ``results.json``, ``results.md`` and ``depth_error_vs_distance.png`` into ``--out``.
+
+    python benchmarks/ipd3d_cross_camera.py --out work_dirs/ipd3d_cross_camera
+"""
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+TRAIN_CAMERA = 'nus_front'
+TEST_CAMERAS = ('nus_front', 'nus_rear', 'kitti')
+METHODS = {
+    'baseline (SMOKE)': 'IPD3D/smoke_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py',
+    'IPD (Phi=1000)': 'IPD3D/ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py',
+}
+
+
+def parse_args(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--out', type=Path, default=Path('work_dirs/ipd3d_cross_camera'))
+    parser.add_argument('--train-frames', type=int, default=240)
+    parser.add_argument('--test-frames', type=int, default=40)
+    parser.add_argument('--epochs', type=int, default=8)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--scale', type=float, default=0.25,
+                        help='network input = scale x camera image size (same for all cameras)')
+    parser.add_argument('--score-thr', type=float, default=0.3)
+    return parser.parse_args(argv)
+
+
+def input_size(camera: str, scale: float):
+    """AffineResize output (W, H) for a camera: one pixel scale for every camera, so that the
+    network-pixel focal lengths keep the ratio of the cameras' real ones."""
+    from mono3d_plugins.synthetic import PRESETS
+    spec = PRESETS[camera]
+    return int(round(spec.width * scale / 4)) * 4, int(round(spec.height * scale / 4)) * 4
+
+
+def prepare_data(out: Path, args) -> dict:
+    """Train data (one camera) and test data (all test cameras, other scenes)."""
+    from mono3d_plugins import synthetic
+    roots = dict(train=out / 'data_train', test=out / 'data_test')
+    if not (roots['train'] / f'{TRAIN_CAMERA}_infos_train.pkl').is_file():
+        synthetic.generate(roots['train'], frames=args.train_frames, val_frames=4,
+                           cameras=(TRAIN_CAMERA, ), seed=args.seed)
+    if not all((roots['test'] / f'{c}_infos_val.pkl').is_file() for c in TEST_CAMERAS):
+        synthetic.generate(roots['test'], frames=1, val_frames=args.test_frames,
+                           cameras=TEST_CAMERAS, seed=args.seed + 1000)
+    return roots
+
+
+def train(config: Path, work_dir: Path, data_root: Path, args) -> Path:
+    from mono3d_plugins.cli.mm_tools import run_tool
+    checkpoint = work_dir / f'epoch_{args.epochs}.pth'
+    if checkpoint.is_file():
+        return checkpoint
+    size = input_size(TRAIN_CAMERA, args.scale)
+    options = [f'train_cfg.max_epochs={args.epochs}', f'train_cfg.val_interval={args.epochs + 1}',
+               f'default_hooks.checkpoint.interval={args.epochs}',
+               f'param_scheduler.1.end={args.epochs}',
+               f'param_scheduler.1.milestones=[{max(1, int(0.8 * args.epochs))}]',
+               f'randomness.seed={args.seed}',
+               f'train_dataloader.dataset.pipeline.3.img_scale=({size[0]},{size[1]})']
+    run_tool('train.py', [config, '--work-dir', work_dir, '--cfg-options', *options],
+             env={'MONO3D_SYNTH_ROOT': f'{data_root}/', 'OMP_NUM_THREADS': '2'},
+             log_file=work_dir.parent / f'{work_dir.name}_train.log')
+    return checkpoint
+
+
+def predict_camera(model, cfg, data_root: Path, camera: str, args):
+    """Run the model over one test camera's val set; returns per-sample dicts."""
+    import torch
+    from mmdet3d.registry import DATASETS
+    from mmengine.dataset import pseudo_collate
+    size = input_size(camera, args.scale)
+    pipeline = [dict(type='LoadImageFromFileMono3D'),
+                dict(type='LoadAnnotations3D', with_bbox=True, with_label=True,
+                     with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True),
+                dict(type='AffineResize', img_scale=size, down_ratio=4),
+                dict(type='Pack3DDetInputs', keys=['img'])]
+    dataset = DATASETS.build(dict(
+        type='KittiMono3DDataset', data_root=str(data_root), ann_file=f'{camera}_infos_val.pkl',
+        data_prefix=dict(img=f'images/{camera}'), pipeline=pipeline, test_mode=True,
+        modality=dict(use_lidar=False, use_camera=True), box_type_3d='Camera',
+        metainfo=dict(classes=list(cfg.class_names))))
+    samples = []
+    model.eval()
+    with torch.no_grad():
+        for i in range(len(dataset)):
+            batch = model.data_preprocessor(pseudo_collate([dataset[i]]), training=False)
+            pred = model.predict(batch['inputs'], batch['data_samples'])[0]
+            samples.append(dict(pred=pred, info=dataset.get_data_info(i)))
+    return samples
+
+
+def project(points: np.ndarray, cam2img) -> np.ndarray:
+    """Pixel coordinates (N, 2) of camera-frame points (N, 3)."""
+    from mono3d_plugins.geometry import to_4x4
+    P = to_4x4(cam2img)
+    hom = points @ P[:3, :3].T + P[:3, 3]
+    return hom[:, :2] / hom[:, 2:3]
+
+
+def depth_matches(samples, score_thr: float) -> np.ndarray:
+    """(z_gt, z_pred) of GT objects matched in the image to a prediction (module docstring)."""
+    rows = []
+    for s in samples:
+        ann = s['info']['eval_ann_info']
+        gt = ann['gt_bboxes_3d']
+        if len(gt) == 0:
+            continue
+        inst = s['pred'].pred_instances_3d
+        keep = inst.scores_3d.numpy() >= score_thr
+        boxes = inst.bboxes_3d[keep]
+        if len(boxes) == 0:
+            continue
+        cam2img = s['info']['images']['CAM2']['cam2img']
+        gt_uv = project(gt.gravity_center.numpy(), cam2img)
+        pred_uv = project(boxes.gravity_center.numpy(), cam2img)
+        diag = np.linalg.norm(ann['gt_bboxes'][:, 2:] - ann['gt_bboxes'][:, :2], axis=1)
+        dist = np.linalg.norm(gt_uv[:, None] - pred_uv[None], axis=2)
+        for g in range(len(gt)):
+            p = int(dist[g].argmin())
+            if dist[g, p] < 0.5 * diag[g]:
+                rows.append((float(gt.gravity_center[g, 2]), float(boxes.gravity_center[p, 2])))
+    return np.asarray(rows).reshape(-1, 2)
+
+
+def group_metrics(samples, classes) -> dict:
+    from mono3d_plugins.evaluation import CameraGroupMetric
+    metric = CameraGroupMetric(camera_groups={'cam': ['cam']}, with_all=False,
+                               tp_error_mode='mean', camera_key_fn=lambda sample: 'cam')
+    metric.dataset_meta = dict(classes=list(classes))
+    for s in samples:
+        pred = s['pred']
+        metric.process({}, [dict(pred_instances_3d=pred.pred_instances_3d,
+                                 eval_ann_info=s['info']['eval_ann_info'],
+                                 img_path=pred.metainfo.get('img_path', ''))])
+    return metric.compute_metrics(metric.results)
+
+
+def evaluate(config: Path, checkpoint: Path, data_root: Path, args) -> dict:
+    from mmdet3d.registry import MODELS
+    from mmengine.config import Config
+    from mmengine.runner import load_checkpoint
+    cfg = Config.fromfile(str(config))
+    model = MODELS.build(cfg.model)
+    load_checkpoint(model, str(checkpoint), map_location='cpu')
+    per_camera = {}
+    for camera in TEST_CAMERAS:
+        samples = predict_camera(model, cfg, data_root, camera, args)
+        zz = depth_matches(samples, args.score_thr)
+        group = group_metrics(samples, cfg.class_names)
+        dz = zz[:, 1] - zz[:, 0] if len(zz) else np.zeros(0)
+        per_camera[camera] = dict(
+            matched=int(len(zz)),
+            depth_ratio_median=float(np.median(zz[:, 1] / zz[:, 0])) if len(zz) else None,
+            mean_depth_err=float(np.abs(dz).mean()) if len(zz) else None,
+            mean_abs_rel=float((np.abs(dz) / zz[:, 0]).mean()) if len(zz) else None,
+            mAP=group.get('cam/mAP'), mATE=group.get('cam/mATE'),
+            pairs=zz.tolist())
+    return per_camera
+
+
+def plot(results: dict, path: Path) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, len(results), figsize=(6 * len(results), 4.5), sharey=True)
+    for ax, (method, per_camera) in zip(np.atleast_1d(axes), results.items()):
+        for camera, res in per_camera.items():
+            zz = np.asarray(res['pairs']).reshape(-1, 2)
+            if len(zz) == 0:
+                continue
+            bins = np.arange(0, 65, 5.0)
+            idx = np.digitize(zz[:, 0], bins)
+            centers = [bins[i - 1] + 2.5 for i in np.unique(idx)]
+            errs = [np.mean(zz[idx == i, 1] - zz[idx == i, 0]) for i in np.unique(idx)]
+            ax.plot(centers, errs, marker='o', label=f'{camera} (n={len(zz)})')
+        ax.axhline(0, color='k', lw=0.5)
+        ax.set_title(f'{method}: trained on {TRAIN_CAMERA}')
+        ax.set_xlabel('ground-truth depth (m)')
+        ax.legend()
+    np.atleast_1d(axes)[0].set_ylabel('mean signed depth error z_pred - z_gt (m)')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    from mono3d_plugins.cli.mm_tools import package_config
+    from mono3d_plugins.synthetic import PRESETS
+    out = args.out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    roots = prepare_data(out, args)
+    results, times = {}, {}
+    for method, relative in METHODS.items():
+        config = package_config(relative)
+        work_dir = out / Path(relative).stem
+        t0 = time.perf_counter()
+        checkpoint = train(config, work_dir, roots['train'], args)
+        times[method] = time.perf_counter() - t0
+        results[method] = evaluate(config, checkpoint, roots['test'], args)
+    focal = {c: PRESETS[c].fx for c in TEST_CAMERAS}
+    lines = [f'# IPD3D cross-camera evidence (synthetic world, seed {args.seed})', '',
+             f'Trained on `{TRAIN_CAMERA}` (f = {focal[TRAIN_CAMERA]:.0f} px), '
+             f'{args.train_frames} frames, {args.epochs} epochs, input scale {args.scale}; '
+             f'tested on {args.test_frames} other frames per camera. Geometry predicts a '
+             'baseline depth ratio of about f_train / f_test.', '',
+             '| method | camera | f (px) | f_train/f | matched | median z_pred/z_gt | '
+             'mean abs depth err (m) | mean abs-rel | mAP | mATE (m) |',
+             '|---|---|---|---|---|---|---|---|---|---|']
+
+    def fmt(v, spec='.3f'):
+        return '-' if v is None else format(v, spec)
+
+    for method, per_camera in results.items():
+        for camera, r in per_camera.items():
+            lines.append(f'| {method} | {camera} | {focal[camera]:.0f} | '
+                         f'{focal[TRAIN_CAMERA] / focal[camera]:.2f} | {r["matched"]} | '
+                         f'{fmt(r["depth_ratio_median"])} | {fmt(r["mean_depth_err"], ".2f")} | '
+                         f'{fmt(r["mean_abs_rel"])} | {fmt(r["mAP"])} | {fmt(r["mATE"])} |')
+    lines += ['', 'Training wall time: ' +
+              ', '.join(f'{m} {t / 60:.1f} min' for m, t in times.items()),
+              f'Total wall time: {(time.perf_counter() - start) / 60:.1f} min']
+    text = '\n'.join(lines) + '\n'
+    (out / 'results.md').write_text(text)
+    (out / 'results.json').write_text(json.dumps(dict(args={k: str(v) for k, v in
+                                                          vars(args).items()},
+                                                      results=results, times=times), indent=1))
+    plot(results, out / 'depth_error_vs_distance.png')
+    print(text)
+    print(f'written: {out / "results.md"}, {out / "depth_error_vs_distance.png"}')
+
+
+if __name__ == '__main__':
+    os.environ.setdefault('OMP_NUM_THREADS', '2')
+    main()
