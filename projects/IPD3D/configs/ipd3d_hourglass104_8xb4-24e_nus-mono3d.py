@@ -1,0 +1,168 @@
+# IPD3D, the paper's nuScenes setting (IPD3D Sec. IV-B, Tables I-III): HourglassNet-104,
+# IPD at the feature level with Phi = 1000, the IPD3D head (enlarged positives, the six
+# CBGS class groups, ORC), 6-camera nuScenes monocular, 24 epochs of SGD on 8 GPUs x 4.
+#
+# Model. mmdet's HourglassNet with its defaults is Hourglass-104 (2 stacks, 5
+# downsamplings, stride-4 outputs of 256 channels; inputs must be multiples of 128; no
+# ImageNet weights exist, the paper is silent about initialisation: trained from scratch
+# here, `load_from` a COCO CenterNet/CornerNet HG-104 checkpoint is an option). It returns
+# one map per stack; mmdet's CTResNetNeck with no deconvolution stages passes on its last
+# input unchanged (its forward reads x[-1]), so the head gets the last stack's stride-4
+# map, as SMOKE's head gets one map. The first stack's output is not supervised
+# (CornerNet's intermediate supervision is not in the paper).
+#
+# Phi and image sizes. AffineResize resizes every image to `img_scale`, keeps `cam2img` of
+# the ORIGINAL image and writes `trans_mat` (original image -> stride-4 map); IPDNeck's
+# Phi is in pixels of `cam2img`, i.e. original-image pixels (s = Phi / f). The network
+# sees the virtual camera at its input, of focal Phi_in = k * Phi with k = img_scale[0] /
+# W_orig the resize factor. The six nuScenes cameras are all 1600 x 900, so k = 0.56 and
+# Phi_in = 560 px for every camera: one virtual camera (front f = 1266 -> s = 0.79,
+# zoom-out; rear f = 809 -> s = 1.24, zoom-in). Cameras of DIFFERENT image sizes resized
+# to one img_scale get different k and so different Phi_in: keep Phi_in fixed by setting
+# Phi = Phi_in / k for them (what the zero-shot KITTI config does) or by resizing all of
+# them by the same k.
+#
+# Input size (ours; the paper does not give it): 896 x 512 (k = 0.56, the 1600 x 900 image
+# fills the width, 4 px bands of padding above and below), about CenterNet's nuScenes
+# input, multiples of 128 for the hourglass and within a V100's memory at 4 images a GPU.
+#
+# Priors: SMOKE's regression priors must be the training set's statistics, computed with
+#     python -m mono3d_plugins.cli.ipd3d_priors data/nuscenes/nuscenes_infos_train.pkl \
+#         --classes car truck trailer bus construction_vehicle bicycle motorcycle \
+#                   pedestrian traffic_cone barrier
+# (all six cameras' `cam_instances`). The full nuScenes train infos are not available to
+# us: the values below are what that tool computes on the best data we have, the
+# package's synthetic six-camera nuScenes world (mono3d_plugins.synthetic.generate(...,
+# frames=100, cameras=<the six nus_* presets>, taxonomy='nuscenes', seed=0),
+# mv_infos_train.pkl, 2857 boxes). Its class sizes were set from nuScenes class means,
+# so `base_dims` are close to the real ones; its depths are the synthetic layout's
+# (objects 5-60 m around the ego), NOT nuScenes' distribution: recompute `base_depth`
+# (and `base_dims`) on the real train infos before training on nuScenes.
+#
+# Evaluation: NuScenesMetric (mAP / NDS; it reads velocity columns, hence
+# test_cfg.pred_box_dim=9 with zero velocity, SMOKE predicts none) and CameraGroupMetric
+# (AP / ATE / ASE / AOE for the "Front & Side" and "Rear" cameras, Table III).
+_base_ = ['mmdet3d::_base_/datasets/nus-mono3d.py', 'mmdet3d::_base_/default_runtime.py']
+custom_imports = dict(imports=['mono3d_plugins'], allow_failed_imports=False)
+
+data_root = 'data/nuscenes/'
+class_names = [
+    'car', 'truck', 'trailer', 'bus', 'construction_vehicle', 'bicycle', 'motorcycle',
+    'pedestrian', 'traffic_cone', 'barrier'
+]
+# CBGS' six groups (mono3d_plugins.ipd3d.NUSCENES_CLASS_GROUPS)
+class_groups = [['car'], ['truck', 'construction_vehicle'], ['bus', 'trailer'], ['barrier'],
+                ['motorcycle', 'bicycle'], ['pedestrian', 'traffic_cone']]
+virtual_focal = 1000.0  # Phi (Sec. IV-B c), original-image pixels
+img_scale = (896, 512)
+
+model = dict(
+    type='IPD3D',
+    data_preprocessor=dict(
+        type='Det3DDataPreprocessor',
+        mean=[123.675, 116.28, 103.53],
+        std=[58.395, 57.12, 57.375],
+        bgr_to_rgb=True,
+        pad_size_divisor=128),
+    backbone=dict(
+        type='mmdet.HourglassNet',
+        downsample_times=5,
+        num_stacks=2,
+        stage_channels=(256, 256, 384, 384, 384, 512),
+        stage_blocks=(2, 2, 2, 2, 2, 4),
+        norm_cfg=dict(type='BN', requires_grad=True)),
+    neck=dict(
+        type='mmdet.CTResNetNeck',
+        in_channels=256,
+        num_deconv_filters=(),
+        num_deconv_kernels=(),
+        use_dcn=False),
+    # the paper centres the scaling on the image centre (Sec. III-B 2)
+    ipd_neck=dict(type='IPDNeck', virtual_focal=virtual_focal, center='image_center'),
+    bbox_head=dict(
+        type='IPD3DHead',
+        num_classes=10,
+        in_channels=256,
+        feat_channels=256,
+        cls_branch=(256, ),
+        reg_branch=((256, ), ),
+        class_names=class_names,
+        class_groups=class_groups,
+        use_orc=True,
+        orc_score=True,
+        loss_orc=dict(type='ORCLoss', normalize='image', loss_weight=1.0),
+        # enlarged positives: the paper gives no value; ours
+        gaussian_radius_scale=2.0,
+        min_radius=1,
+        bbox_coder=dict(
+            type='SMOKECoder',
+            base_depth=(28.03, 15.06),  # synthetic stand-in, see the header
+            base_dims=(  # mean (l, h, w)
+                (4.64, 1.73, 1.95),  # car
+                (6.97, 2.82, 2.54),  # truck
+                (12.01, 3.88, 2.91),  # trailer
+                (11.28, 3.43, 2.92),  # bus
+                (6.41, 3.18, 2.86),  # construction_vehicle
+                (1.68, 1.27, 0.6),  # bicycle
+                (2.1, 1.45, 0.77),  # motorcycle
+                (0.72, 1.77, 0.67),  # pedestrian
+                (0.41, 1.07, 0.41),  # traffic_cone
+                (0.47, 0.98, 2.51),  # barrier
+            ),
+            code_size=7)),
+    train_cfg=None,
+    test_cfg=dict(topK=100, local_maximum_kernel=3, max_per_img=100, score_thr=0.25,
+                  pred_box_dim=9))
+
+backend_args = None
+train_pipeline = [
+    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
+    dict(type='LoadAnnotations3D', with_bbox=True, with_label=True, with_attr_label=False,
+         with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True),
+    dict(type='RandomFlip3D', flip_ratio_bev_horizontal=0.5),
+    dict(type='AffineResize', img_scale=img_scale, down_ratio=4),
+    dict(type='Pack3DDetInputs',
+         keys=['img', 'gt_bboxes', 'gt_bboxes_labels', 'gt_bboxes_3d', 'gt_labels_3d',
+               'centers_2d', 'depths']),
+]
+test_pipeline = [
+    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
+    dict(type='AffineResize', img_scale=img_scale, down_ratio=4),
+    dict(type='Pack3DDetInputs', keys=['img']),
+]
+# the upstream nus-mono3d base with the checked dataset class and SMOKE's AffineResize
+# (the base's Resize writes no trans_mat, which SMOKE-style heads need)
+train_dataloader = dict(
+    batch_size=4,
+    num_workers=4,
+    dataset=dict(type='NuScenesMono3DDataset', pipeline=train_pipeline))
+val_dataloader = dict(dataset=dict(type='NuScenesMono3DDataset', pipeline=test_pipeline))
+test_dataloader = val_dataloader
+
+val_evaluator = [
+    dict(type='NuScenesMetric', data_root=data_root,
+         ann_file=data_root + 'nuscenes_infos_val.pkl', metric='bbox',
+         backend_args=backend_args),
+    dict(type='CameraGroupMetric',
+         class_range=dict(car=50., truck=50., bus=50., trailer=50.,
+                          construction_vehicle=50., pedestrian=40., motorcycle=40.,
+                          bicycle=40., traffic_cone=30., barrier=30.)),
+]
+test_evaluator = val_evaluator
+
+# schedule (Sec. IV-B b): SGD 2.5e-4, momentum 0.9, wd 1e-4, 24 epochs, x0.1 at 12 and 20
+max_epochs = 24
+train_cfg = dict(type='EpochBasedTrainLoop', max_epochs=max_epochs, val_interval=max_epochs)
+val_cfg = dict(type='ValLoop')
+test_cfg = dict(type='TestLoop')
+param_scheduler = [
+    dict(type='MultiStepLR', begin=0, end=max_epochs, by_epoch=True, milestones=[12, 20],
+         gamma=0.1)
+]
+optim_wrapper = dict(
+    type='OptimWrapper',
+    optimizer=dict(type='SGD', lr=2.5e-4, momentum=0.9, weight_decay=1e-4),
+    clip_grad=None)
+# batch 32 = 8 GPUs x 4 images
+auto_scale_lr = dict(enable=False, base_batch_size=32)
+default_hooks = dict(checkpoint=dict(type='CheckpointHook', interval=1, max_keep_ckpts=3))
