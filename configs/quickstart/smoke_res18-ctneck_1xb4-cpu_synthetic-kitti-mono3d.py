@@ -62,9 +62,15 @@ val_dataloader = dict(
                  pipeline=test_pipeline))
 test_dataloader = val_dataloader
 val_evaluator = dict(ann_file=data_root + f'{synth_camera}_infos_val.pkl')
-test_evaluator = val_evaluator
+# KITTI AP needs 3D IoU >= 0.7 (Car), which a CPU-sized budget rarely reaches; the
+# nuScenes-style centre-distance metrics and depth errors show the learning before it does.
+test_evaluator = [
+    val_evaluator,
+    dict(type='CameraGroupMetric', camera_groups=dict(kitti=[synth_camera]), with_all=False,
+         tp_error_mode='mean'),
+]
 
-max_epochs = 12
+max_epochs = 10
 train_cfg = dict(type='EpochBasedTrainLoop', max_epochs=max_epochs, val_interval=max_epochs)
 param_scheduler = [
     dict(type='LinearLR', start_factor=0.1, by_epoch=False, begin=0, end=50),

@@ -26,7 +26,7 @@ def parse_args(argv=None):
     parser.add_argument('--work-dir', type=Path, default=Path('work_dirs/quickstart'))
     parser.add_argument('--frames', type=int, default=240, help='training frames')
     parser.add_argument('--val-frames', type=int, default=60, help='validation frames')
-    parser.add_argument('--epochs', type=int, default=12)
+    parser.add_argument('--epochs', type=int, default=10)
     parser.add_argument('--seed', type=int, default=0)
     return parser.parse_args(argv)
 
@@ -59,6 +59,16 @@ def latest_metrics(run_dir: Path) -> dict:
     return found
 
 
+#: CameraGroupMetric keys of the report (nuScenes definitions, group ``kitti``).
+CENTRE_METRICS = ('mAP', 'mATE', 'mASE', 'mAOE', 'mean_depth_err', 'mean_depth_abs_rel')
+
+
+def centre_metrics(metrics: dict) -> dict:
+    """nuScenes-style mAP / TP errors / depth errors of the CameraGroupMetric run."""
+    return {k: metrics[f'CameraGroup/kitti/{k}'] for k in CENTRE_METRICS
+            if f'CameraGroup/kitti/{k}' in metrics}
+
+
 def metric_table(metrics: dict) -> list:
     """Rows (class, AP40 3D / BEV / 2D at moderate difficulty) from KittiMetric keys."""
     rows = []
@@ -87,7 +97,8 @@ def main(argv=None) -> dict:
     config = package_config(CONFIG)
     env = {'MONO3D_SYNTH_ROOT': f'{data_dir}/'}
     epochs = args.epochs
-    options = [f'train_cfg.max_epochs={epochs}', f'train_cfg.val_interval={epochs}',
+    # no validation during training: tools/test.py evaluates the final checkpoint
+    options = [f'train_cfg.max_epochs={epochs}', f'train_cfg.val_interval={epochs + 1}',
                f'default_hooks.checkpoint.interval={epochs}',
                f'param_scheduler.1.end={epochs}',
                f'param_scheduler.1.milestones=[{max(1, int(0.8 * epochs))}]',
@@ -107,11 +118,12 @@ def main(argv=None) -> dict:
 
     metrics = latest_metrics(test_dir)
     rows = metric_table(metrics)
+    centre = centre_metrics(metrics)
     report = dict(config=str(config), checkpoint=str(checkpoint), seed=args.seed,
                   frames=args.frames, val_frames=args.val_frames, epochs=epochs,
                   times=times, ap40_moderate={r[0]: dict(zip(('3D', 'BEV', '2D'), r[1:]))
                                               for r in rows},
-                  metrics=metrics)
+                  centre_distance=centre, metrics=metrics)
     lines = ['# mono3d_plugins quickstart report', '',
              f'SMOKE (ResNet-18 + CTResNetNeck, 640x192), synthetic KITTI-like world, '
              f'{args.frames} train / {args.val_frames} val frames, {epochs} epochs, '
@@ -119,6 +131,10 @@ def main(argv=None) -> dict:
              '| class | AP40 3D (mod.) | AP40 BEV (mod.) | AP40 2D (mod.) |',
              '|---|---|---|---|']
     lines += [f'| {r[0]} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.2f} |' for r in rows]
+    lines += ['', 'nuScenes-style centre-distance metrics (CameraGroupMetric, mean over classes; '
+              'depth errors of true positives at 2 m):', '',
+              '| ' + ' | '.join(centre) + ' |', '|' + '---|' * len(centre),
+              '| ' + ' | '.join(f'{v:.3f}' for v in centre.values()) + ' |']
     lines += ['', 'Wall time: ' + ', '.join(f'{k[:-2]} {v:.0f} s' for k, v in times.items())]
     text = '\n'.join(lines) + '\n'
     (work_dir / 'report.md').write_text(text)

@@ -73,5 +73,8 @@ def test_quickstart_job_end_to_end(synth_root, tmp_path):
     assert set(report['ap40_moderate']) == {'Car', 'Pedestrian', 'Cyclist'}
     for values in report['ap40_moderate'].values():
         assert all(0.0 <= v <= 100.0 for v in values.values())
+    centre = report['centre_distance']
+    assert set(centre) >= {'mAP', 'mATE', 'mASE', 'mAOE'}
+    assert 0.0 <= centre['mAP'] <= 1.0 and all(centre[k] >= 0 for k in ('mATE', 'mASE'))
     assert (tmp_path / 'qs' / 'train' / 'epoch_1.pth').is_file()
     assert package_config(QUICKSTART).is_file()
