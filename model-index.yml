@@ -1,3 +1,3 @@
 Import:
   - configs/quickstart/metafile.yml
-  - projects/IPD3D/configs/metafile.yml
+  - configs/IPD3D/metafile.yml

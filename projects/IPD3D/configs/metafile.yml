@@ -1,3 +1,5 @@
+# Paths are relative to the installed package's mono3d_plugins/.mim folder (as the
+# Import lines of model-index.yml), where configs/IPD3D links to projects/IPD3D/configs.
 Collections:
   - Name: IPD3D
     Metadata:
@@ -12,7 +14,7 @@ Collections:
 Models:
   - Name: ipd3d_hourglass104_8xb4-24e_nus-mono3d
     In Collection: IPD3D
-    Config: projects/IPD3D/configs/ipd3d_hourglass104_8xb4-24e_nus-mono3d.py
+    Config: configs/IPD3D/ipd3d_hourglass104_8xb4-24e_nus-mono3d.py
     Metadata:
       Training Data: nuScenes
       Training Resources: 8x V100
@@ -29,7 +31,7 @@ Models:
     # the paper's nuScenes setting (Tables I-III)
   - Name: ipd3d_dla34_dlaneck_gn-all_8xb4-24e_nus-mono3d
     In Collection: IPD3D
-    Config: projects/IPD3D/configs/ipd3d_dla34_dlaneck_gn-all_8xb4-24e_nus-mono3d.py
+    Config: configs/IPD3D/ipd3d_dla34_dlaneck_gn-all_8xb4-24e_nus-mono3d.py
     Metadata:
       Training Data: nuScenes
       Training Resources: 8x V100
@@ -46,7 +48,7 @@ Models:
     # SMOKE's DLA-34 backbone, otherwise the paper's nuScenes setting
   - Name: ipd3d_hourglass104-abl1-smoke_8xb4-24e_nus-mono3d
     In Collection: IPD3D
-    Config: projects/IPD3D/configs/ipd3d_hourglass104-abl1-smoke_8xb4-24e_nus-mono3d.py
+    Config: configs/IPD3D/ipd3d_hourglass104-abl1-smoke_8xb4-24e_nus-mono3d.py
     Metadata:
       Training Data: nuScenes
       Training Resources: 8x V100
@@ -61,7 +63,7 @@ Models:
     # Table II row 1: SMOKE baseline
   - Name: ipd3d_hourglass104-abl2-pos_8xb4-24e_nus-mono3d
     In Collection: IPD3D
-    Config: projects/IPD3D/configs/ipd3d_hourglass104-abl2-pos_8xb4-24e_nus-mono3d.py
+    Config: configs/IPD3D/ipd3d_hourglass104-abl2-pos_8xb4-24e_nus-mono3d.py
     Metadata:
       Training Data: nuScenes
       Training Resources: 8x V100
@@ -76,7 +78,7 @@ Models:
     # Table II row 2: + positive sample selection
   - Name: ipd3d_hourglass104-abl3-ipd_8xb4-24e_nus-mono3d
     In Collection: IPD3D
-    Config: projects/IPD3D/configs/ipd3d_hourglass104-abl3-ipd_8xb4-24e_nus-mono3d.py
+    Config: configs/IPD3D/ipd3d_hourglass104-abl3-ipd_8xb4-24e_nus-mono3d.py
     Metadata:
       Training Data: nuScenes
       Training Resources: 8x V100
@@ -91,7 +93,7 @@ Models:
     # Table II row 3: + IPD module
   - Name: ipd3d_hourglass104-abl4-mg_8xb4-24e_nus-mono3d
     In Collection: IPD3D
-    Config: projects/IPD3D/configs/ipd3d_hourglass104-abl4-mg_8xb4-24e_nus-mono3d.py
+    Config: configs/IPD3D/ipd3d_hourglass104-abl4-mg_8xb4-24e_nus-mono3d.py
     Metadata:
       Training Data: nuScenes
       Training Resources: 8x V100
@@ -107,7 +109,7 @@ Models:
     # Table II row 4: + multi-group refinement
   - Name: ipd3d_hourglass104-abl5-orc_8xb4-24e_nus-mono3d
     In Collection: IPD3D
-    Config: projects/IPD3D/configs/ipd3d_hourglass104-abl5-orc_8xb4-24e_nus-mono3d.py
+    Config: configs/IPD3D/ipd3d_hourglass104-abl5-orc_8xb4-24e_nus-mono3d.py
     Metadata:
       Training Data: nuScenes
       Training Resources: 8x V100
@@ -124,7 +126,7 @@ Models:
     # Table II row 5: + ORC loss (the full model)
   - Name: ipd3d_hourglass104_8xb4-24e_nus-to-kitti-mono3d
     In Collection: IPD3D
-    Config: projects/IPD3D/configs/ipd3d_hourglass104_8xb4-24e_nus-to-kitti-mono3d.py
+    Config: configs/IPD3D/ipd3d_hourglass104_8xb4-24e_nus-to-kitti-mono3d.py
     Metadata:
       Training Data: nuScenes
       Training Resources: 8x V100
@@ -141,7 +143,7 @@ Models:
     # Table IV: zero-shot test of the nuScenes model on KITTI val
   - Name: ipd3d_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d
     In Collection: IPD3D
-    Config: projects/IPD3D/configs/ipd3d_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d.py
+    Config: configs/IPD3D/ipd3d_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d.py
     Metadata:
       Training Data: KITTI
       Training Resources: 4x GPU
@@ -157,7 +159,7 @@ Models:
     # IPD3D on KITTI with upstream SMOKE's setting
   - Name: smoke_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d
     In Collection: IPD3D
-    Config: projects/IPD3D/configs/smoke_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py
+    Config: configs/IPD3D/smoke_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py
     Metadata:
       Training Data: synthetic nuScenes front camera
       Training Resources: 1x CPU (2 cores)
@@ -172,7 +174,7 @@ Models:
     # CPU baseline of the cross-camera experiment
   - Name: ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d
     In Collection: IPD3D
-    Config: projects/IPD3D/configs/ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py
+    Config: configs/IPD3D/ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py
     Metadata:
       Training Data: synthetic nuScenes front camera
       Training Resources: 1x CPU (2 cores)
