@@ -4,7 +4,7 @@
 # priors base_depth (28.01, 16.32) and (l, h, w) Pedestrian (0.88, 1.73, 0.67), Cyclist
 # (1.78, 1.70, 0.58), Car (3.88, 1.63, 1.53)) with the IPD3D detector and head: IPD,
 # enlarged positives and ORC; 3 classes in one group (class_groups=None; CBGS' groups are
-# nuScenes').
+# nuScenes'). Data as upstream, loaded by KittiMono3DDataset (KittiDataset + input checks).
 #
 # Phi. KITTI has one camera model, rectified per recording day to focal lengths
 # 707.05 - 721.54 px: Phi = 721.5377 px (the most frequent P2 focal) makes IPD the
@@ -27,3 +27,7 @@ model = dict(
         loss_orc=dict(type='ORCLoss', normalize='image', loss_weight=1.0),
         gaussian_radius_scale=2.0,  # enlarged positives (ours, as the nuScenes configs)
         min_radius=1))
+
+train_dataloader = dict(dataset=dict(type='KittiMono3DDataset'))
+val_dataloader = dict(dataset=dict(type='KittiMono3DDataset'))
+test_dataloader = val_dataloader
