@@ -6,9 +6,10 @@
 # enlarged positives and ORC; 3 classes in one group (class_groups=None; CBGS' groups are
 # nuScenes'). Data as upstream, loaded by KittiMono3DDataset (KittiDataset + input checks).
 #
-# Phi. KITTI has one camera model, rectified per recording day to focal lengths
-# 707.05 - 721.54 px: Phi = 721.5377 px (the most frequent P2 focal) makes IPD the
-# identity on most frames and evens out the others (s <= 1.02). To use a nuScenes-trained
+# Phi. KITTI has one camera model, but its rectified P2 focal length differs between the
+# calibration days (about 707 - 721.5 px): Phi = 721.5377 px (P2 of the 2011_09_26
+# calibration, also that of the upstream sample frames) makes IPD the identity there and
+# evens out the others (s <= 1.02). To use a nuScenes-trained
 # IPD3D on KITTI, Phi must instead match that model's network-input virtual focal (see
 # `./ipd3d_hourglass104_8xb4-24e_nus-to-kitti-mono3d.py`).
 _base_ = ['mmdet3d::smoke/smoke_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d.py']
