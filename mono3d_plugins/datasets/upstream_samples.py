@@ -117,11 +117,12 @@ def write_kitti_mono3d_infos(out_dir: os.PathLike, root: Optional[os.PathLike] =
     cam_instances = []
     for ann in coco['annotations']:
         inst = _coco_instance(ann, 'kitti', cam2img)
-        inst.update(truncated=0.0, occluded=0, difficulty=0,
+        inst.update(truncated=0.0, occluded=0, difficulty=0, score=0.0,
                     alpha=_observation_angle(inst['bbox_3d']))
         cam_instances.append(inst)
+    # KittiMetric looks ground truth up as data_list[sample_idx]: positional indices
     frame7 = dict(
-        sample_idx=image['id'],
+        sample_idx=1,
         images=dict(CAM2=dict(img_path=osp.basename(image['file_name']),
                               height=image['height'], width=image['width'],
                               cam2img=cam2img.tolist(), lidar2cam=lidar2cam.tolist(),

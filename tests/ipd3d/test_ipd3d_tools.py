@@ -7,7 +7,6 @@ pretrained-weight download (off).
 """
 import json
 import math
-import pickle
 import re
 from pathlib import Path
 
@@ -102,21 +101,8 @@ def test_cpu_pair_trains_on_the_front_camera_and_tests_on_both(synth_root, tmp_p
 
 
 def kitti_data(tmp_path, upstream_testdata) -> dict:
-    """The two real KITTI frames, made KittiMetric-ready.
-
-    ``KittiMetric`` looks ground truth up by ``data_list[sample_idx]`` and reads every
-    instance's ``score``: the written infos number frame 000007 ``sample_idx=7`` and give
-    its instances no ``score``, so both are set here.
-    """
+    """The two real KITTI frames (KittiMetric-ready: positional sample_idx, GT scores)."""
     spec = write_kitti_mono3d_infos(tmp_path, upstream_testdata)
-    with open(spec['ann_file'], 'rb') as f:
-        infos = pickle.load(f)
-    for index, frame in enumerate(infos['data_list']):
-        frame['sample_idx'] = index
-        for instance in frame['instances']:
-            instance.setdefault('score', 0.0)
-    with open(spec['ann_file'], 'wb') as f:
-        pickle.dump(infos, f)
     return dict(data_root=spec['data_root'], ann_file=spec['ann_file'],
                 data_prefix=spec['data_prefix'])
 
