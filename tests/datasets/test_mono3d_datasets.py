@@ -51,13 +51,13 @@ def test_valid_kitti_infos_equal_upstream(kitti_spec):
 
 @pytest.mark.parametrize('edit, message', [
     (lambda dl: dl[1]['images']['CAM2'].pop('cam2img'),
-     r"sample 7: key images\['CAM2'\]\[cam2img\] is missing"),
+     r"sample 1: key images\['CAM2'\]\[cam2img\] is missing"),
     (lambda dl: dl[1]['images']['CAM2'].__setitem__('cam2img', np.full((4, 4), np.inf).tolist()),
-     r'sample 7: .*non-finite'),
+     r'sample 1: .*non-finite'),
     (lambda dl: dl[1]['images']['CAM2']['cam2img'][0].__setitem__(0, 0.0),
-     r'sample 7: .*non-positive focal length'),
+     r'sample 1: .*non-positive focal length'),
     (lambda dl: dl[1]['images']['CAM2'].__setitem__('img_path', 'nope.png'),
-     r"sample 7: image images\['CAM2'\]\[img_path\] = '.*nope.png' does not exist"),
+     r"sample 1: image images\['CAM2'\]\[img_path\] = '.*nope.png' does not exist"),
     (lambda dl: dl[0].pop('cam_instances'), r"sample 0: key cam_instances\['CAM2'\] is missing"),
 ])
 def test_bad_kitti_camera_input(kitti_spec, edit, message):
