@@ -26,9 +26,12 @@ import numpy as np
 
 TRAIN_CAMERA = 'nus_front'
 TEST_CAMERAS = ('nus_front', 'nus_rear', 'kitti')
+#: method -> (config, image-level IPD in the test pipeline, train-pipeline AffineResize index)
 METHODS = {
-    'baseline (SMOKE)': 'IPD3D/smoke_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py',
-    'IPD (Phi=1000)': 'IPD3D/ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py',
+    'baseline (SMOKE)': ('IPD3D/smoke_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py', False, 3),
+    'IPD feature level': ('IPD3D/ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py', False, 3),
+    'IPD image level': ('IPD3D/smoke-vcam_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py', True,
+                        4),
 }
 
 
@@ -40,7 +43,7 @@ def parse_args(argv=None):
     parser.add_argument('--test-frames', type=int, default=40)
     parser.add_argument('--epochs', type=int, default=8)
     parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--scale', type=float, default=0.25,
+    parser.add_argument('--scale', type=float, default=0.32,
                         help='network input = scale x camera image size (same for all cameras)')
     parser.add_argument('--score-thr', type=float, default=0.3)
     return parser.parse_args(argv)
@@ -67,7 +70,7 @@ def prepare_data(out: Path, args) -> dict:
     return roots
 
 
-def train(config: Path, work_dir: Path, data_root: Path, args) -> Path:
+def train(config: Path, work_dir: Path, data_root: Path, affine_index: int, args) -> Path:
     from mono3d_plugins.cli.mm_tools import run_tool
     checkpoint = work_dir / f'epoch_{args.epochs}.pth'
     if checkpoint.is_file():
@@ -78,22 +81,21 @@ def train(config: Path, work_dir: Path, data_root: Path, args) -> Path:
                f'param_scheduler.1.end={args.epochs}',
                f'param_scheduler.1.milestones=[{max(1, int(0.8 * args.epochs))}]',
                f'randomness.seed={args.seed}',
-               f'train_dataloader.dataset.pipeline.3.img_scale=({size[0]},{size[1]})']
+               f'train_dataloader.dataset.pipeline.{affine_index}.img_scale=({size[0]},{size[1]})']
     run_tool('train.py', [config, '--work-dir', work_dir, '--cfg-options', *options],
              env={'MONO3D_SYNTH_ROOT': f'{data_root}/', 'OMP_NUM_THREADS': '2'},
              log_file=work_dir.parent / f'{work_dir.name}_train.log')
     return checkpoint
 
 
-def predict_camera(model, cfg, data_root: Path, camera: str, args):
+def predict_camera(model, cfg, data_root: Path, camera: str, image_level: bool, args):
     """Run the model over one test camera's val set; returns per-sample dicts."""
     import torch
     from mmdet3d.registry import DATASETS
     from mmengine.dataset import pseudo_collate
     size = input_size(camera, args.scale)
     pipeline = [dict(type='LoadImageFromFileMono3D'),
-                dict(type='LoadAnnotations3D', with_bbox=True, with_label=True,
-                     with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True),
+                *([cfg.virtual_camera] if image_level else []),
                 dict(type='AffineResize', img_scale=size, down_ratio=4),
                 dict(type='Pack3DDetInputs', keys=['img'])]
     dataset = DATASETS.build(dict(
@@ -157,16 +159,20 @@ def group_metrics(samples, classes) -> dict:
     return metric.compute_metrics(metric.results)
 
 
-def evaluate(config: Path, checkpoint: Path, data_root: Path, args) -> dict:
+def evaluate(config: Path, checkpoint: Path, data_root: Path, image_level: bool, args) -> dict:
     from mmdet3d.registry import MODELS
+    from mmdet3d.utils import register_all_modules
     from mmengine.config import Config
     from mmengine.runner import load_checkpoint
+
+    import mono3d_plugins  # noqa: F401  (registers the plugins)
+    register_all_modules(init_default_scope=True)
     cfg = Config.fromfile(str(config))
     model = MODELS.build(cfg.model)
     load_checkpoint(model, str(checkpoint), map_location='cpu')
     per_camera = {}
     for camera in TEST_CAMERAS:
-        samples = predict_camera(model, cfg, data_root, camera, args)
+        samples = predict_camera(model, cfg, data_root, camera, image_level, args)
         zz = depth_matches(samples, args.score_thr)
         group = group_metrics(samples, cfg.class_names)
         dz = zz[:, 1] - zz[:, 0] if len(zz) else np.zeros(0)
@@ -213,13 +219,13 @@ def main(argv=None):
     start = time.perf_counter()
     roots = prepare_data(out, args)
     results, times = {}, {}
-    for method, relative in METHODS.items():
+    for method, (relative, image_level, affine_index) in METHODS.items():
         config = package_config(relative)
         work_dir = out / Path(relative).stem
         t0 = time.perf_counter()
-        checkpoint = train(config, work_dir, roots['train'], args)
+        checkpoint = train(config, work_dir, roots['train'], affine_index, args)
         times[method] = time.perf_counter() - t0
-        results[method] = evaluate(config, checkpoint, roots['test'], args)
+        results[method] = evaluate(config, checkpoint, roots['test'], image_level, args)
     focal = {c: PRESETS[c].fx for c in TEST_CAMERAS}
     lines = [f'# IPD3D cross-camera evidence (synthetic world, seed {args.seed})', '',
              f'Trained on `{TRAIN_CAMERA}` (f = {focal[TRAIN_CAMERA]:.0f} px), '

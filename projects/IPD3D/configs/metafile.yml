@@ -187,3 +187,19 @@ Models:
         Metrics: {}
     Weights: null
     # CPU baseline + IPD only
+  - Name: smoke-vcam_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d
+    In Collection: IPD3D
+    Config: configs/IPD3D/smoke-vcam_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py
+    Metadata:
+      Training Data: synthetic nuScenes front camera
+      Training Resources: 1x CPU (2 cores)
+      Architecture:
+        - ResNet-18
+        - SMOKE
+        - IPD (image level)
+    Results:
+      - Task: 3D Object Detection
+        Dataset: synthetic
+        Metrics: {}
+    Weights: null
+    # CPU baseline + image-level IPD (VirtualCameraTransform)
