@@ -29,7 +29,11 @@ SMOKE_CFG = 'smoke/smoke_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d.py'
 def build_models():
     import mmdet3d
     from mmdet3d.registry import MODELS
+    from mmdet3d.utils import register_all_modules
     from mmengine.config import Config
+
+    import mono3d_plugins  # noqa: F401  (registers the plugins)
+    register_all_modules(init_default_scope=True)
     cfg = Config.fromfile(osp.join(osp.dirname(mmdet3d.__file__), '.mim', 'configs', SMOKE_CFG))
     smoke_cfg = copy.deepcopy(cfg.model)
     smoke_cfg.backbone.init_cfg = None
