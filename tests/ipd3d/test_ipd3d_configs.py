@@ -27,6 +27,7 @@ KITTI = 'ipd3d_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d'
 ZERO_SHOT = 'ipd3d_hourglass104_8xb4-24e_nus-to-kitti-mono3d'
 CPU_SMOKE = 'smoke_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d'
 CPU_IPD = 'ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d'
+CPU_VCAM = 'smoke-vcam_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d'
 LADDER = [f'ipd3d_hourglass104-abl{i}-{tag}_8xb4-24e_nus-mono3d'
           for i, tag in enumerate(('smoke', 'pos', 'ipd', 'mg', 'orc'), start=1)]
 NUS_CLASSES = ['car', 'truck', 'trailer', 'bus', 'construction_vehicle', 'bicycle',
@@ -70,7 +71,7 @@ def changed(a, b):
 
 def test_the_expected_configs_are_there():
     stems = {p.stem for p in CONFIGS}
-    assert stems == {MAIN, DLA_NUS, KITTI, ZERO_SHOT, CPU_SMOKE, CPU_IPD, *LADDER}
+    assert stems == {MAIN, DLA_NUS, KITTI, ZERO_SHOT, CPU_SMOKE, CPU_IPD, CPU_VCAM, *LADDER}
 
 
 @pytest.mark.parametrize('path', CONFIGS, ids=lambda p: p.stem)
@@ -254,6 +255,20 @@ def test_zero_shot_keeps_the_network_input_virtual_camera():
         assert loader.dataset.type == 'KittiMono3DDataset'
         assert loader.dataset.metainfo.classes == KITTI_CLASSES
     assert [e.type for e in zero.test_evaluator] == ['KittiMetric']
+
+
+def test_cpu_image_level_ipd_differs_from_the_baseline_only_in_its_pipelines():
+    smoke, vcam = load(CPU_SMOKE), load(CPU_VCAM)
+    assert vcam.model == smoke.model  # upstream SMOKE, unchanged
+    vcam_step = dict(type='VirtualCameraTransform', virtual_focal=1000.0, center='image_center')
+    for get in (lambda c: c.train_dataloader.dataset.pipeline,
+                lambda c: c.val_dataloader.dataset.pipeline,
+                *(lambda c, i=i: c.test_dataloader.dataset.datasets[i].pipeline for i in (0, 1))):
+        base, ours = get(smoke), get(vcam)
+        assert vcam_step in ours
+        i = ours.index(vcam_step)
+        assert ours[i + 1 if ours[i + 1].type != 'RandomFlip3D' else i + 2].type == 'AffineResize'
+        assert [t for t in ours if t != vcam_step] == base
 
 
 def test_cpu_synthetic_pair(monkeypatch):
