@@ -61,7 +61,8 @@ val_dataloader = dict(
     dataset=dict(**synth_data, ann_file=f'{synth_camera}_infos_val.pkl',
                  pipeline=test_pipeline))
 test_dataloader = val_dataloader
-val_evaluator = dict(ann_file=data_root + f'{synth_camera}_infos_val.pkl')
+val_evaluator = dict(type='KittiMetric', ann_file=data_root + f'{synth_camera}_infos_val.pkl',
+                     metric='bbox', backend_args=None)
 # KITTI AP needs 3D IoU >= 0.7 (Car), which a CPU-sized budget rarely reaches; the
 # nuScenes-style centre-distance metrics and depth errors show the learning before it does.
 test_evaluator = [
