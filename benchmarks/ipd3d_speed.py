@@ -79,8 +79,10 @@ def main(argv=None):
     def predict(model):
         model.predict(inputs, copy.deepcopy(samples))
 
+    from mmdet3d.models.detectors import SingleStageMono3DDetector
     with torch.no_grad():
-        feats = ipd.extract_feat(inputs)
+        # backbone + neck only (the parent's extract_feat): the IPDNeck's input
+        feats = SingleStageMono3DDetector.extract_feat(ipd, inputs)
 
         def neck_only():
             ipd.ipd_neck(feats, copy.deepcopy(samples))
