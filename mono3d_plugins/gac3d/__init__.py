@@ -1,0 +1,1 @@
+"""GAC3D (Bui, 2021): depth-adaptive (PAC) detection heads and the geometric ground guide."""
