@@ -37,12 +37,9 @@ import torch.nn.functional as F
 from mmdet3d.registry import TASK_UTILS
 from torch import Tensor
 
-__all__ = ['AxisHeadingAlphaCoder', 'MultiBinAlphaCoder', 'wrap_angle']
+from mono3d_plugins.geometry.keypoints import wrap_to_pi
 
-
-def wrap_angle(angle: Tensor) -> Tensor:
-    """Wrap angles to ``[-pi, pi)``."""
-    return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi
+__all__ = ['AxisHeadingAlphaCoder', 'MultiBinAlphaCoder']
 
 
 def _empty_loss(pred: Tensor) -> Tensor:
@@ -69,7 +66,7 @@ class MultiBinAlphaCoder:
     def loss(self, pred: Tensor, alpha: Tensor) -> Tensor:
         if pred.shape[0] == 0:
             return _empty_loss(pred)
-        alpha = wrap_angle(alpha)
+        alpha = wrap_to_pi(alpha)
         member = self.bin_membership(alpha)
         loss = pred.new_zeros(())
         for k, center in enumerate(self.bin_centers):
@@ -89,7 +86,7 @@ class MultiBinAlphaCoder:
         use_2 = p_in[..., 1] > p_in[..., 0]
         angle_1 = torch.atan2(pred[..., 2], pred[..., 3]) + self.bin_centers[0]
         angle_2 = torch.atan2(pred[..., 6], pred[..., 7]) + self.bin_centers[1]
-        return wrap_angle(torch.where(use_2, angle_2, angle_1))
+        return wrap_to_pi(torch.where(use_2, angle_2, angle_1))
 
 
 @TASK_UTILS.register_module()
@@ -105,11 +102,11 @@ class AxisHeadingAlphaCoder:
     @staticmethod
     def encode(alpha: Tensor):
         """``alpha (N,)`` -> ``(axis (N,) long, heading (N,) long, offset (N,))``."""
-        alpha = wrap_angle(alpha)
+        alpha = wrap_to_pi(alpha)
         cos, sin = torch.cos(alpha), torch.sin(alpha)
         axis = (cos.abs() < sin.abs()).long()
         heading = torch.where(axis == 0, (cos <= 0).long(), (sin <= 0).long())
-        offset = wrap_angle(alpha - AxisHeadingAlphaCoder.base_angle(axis, heading))
+        offset = wrap_to_pi(alpha - AxisHeadingAlphaCoder.base_angle(axis, heading))
         return axis, heading, offset
 
     @staticmethod
@@ -130,4 +127,4 @@ class AxisHeadingAlphaCoder:
         axis = pred[..., 0:2].argmax(-1)
         heading = pred[..., 2:4].argmax(-1)
         offset = torch.atan2(pred[..., 4], pred[..., 5]).clamp(-math.pi / 4, math.pi / 4)
-        return wrap_angle(self.base_angle(axis, heading).to(pred.dtype) + offset)
+        return wrap_to_pi(self.base_angle(axis, heading).to(pred.dtype) + offset)

@@ -4,7 +4,8 @@ import math
 import pytest
 import torch
 
-from mono3d_plugins.gac3d.rotation import AxisHeadingAlphaCoder, MultiBinAlphaCoder, wrap_angle
+from mono3d_plugins.gac3d.rotation import AxisHeadingAlphaCoder, MultiBinAlphaCoder
+from mono3d_plugins.geometry.keypoints import wrap_to_pi
 
 ANGLES = torch.linspace(-math.pi, math.pi, 721)[:-1]
 
@@ -26,14 +27,6 @@ def _ideal_axis_heading(alpha):
                       torch.stack([torch.sin(offset), torch.cos(offset)], -1)], dim=-1)
 
 
-def test_wrap_angle_range():
-    x = torch.tensor([-7.0, -math.pi, 0.0, math.pi, 7.0])
-    w = wrap_angle(x)
-    assert (w >= -math.pi).all() and (w < math.pi).all()
-    assert torch.allclose(torch.cos(w), torch.cos(x), atol=1e-6)
-    assert torch.allclose(torch.sin(w), torch.sin(x), atol=1e-6)
-
-
 def test_multibin_bins_cover_every_angle_and_overlap_by_60_degrees():
     member = MultiBinAlphaCoder.bin_membership(ANGLES)
     assert member.any(dim=1).all()
@@ -45,7 +38,7 @@ def test_multibin_bins_cover_every_angle_and_overlap_by_60_degrees():
                                          (AxisHeadingAlphaCoder(), _ideal_axis_heading)])
 def test_decode_inverts_ideal_outputs(coder, ideal):
     decoded = coder.decode(ideal(ANGLES))
-    diff = wrap_angle(decoded - ANGLES)
+    diff = wrap_to_pi(decoded - ANGLES)
     assert diff.abs().max() < 1e-5
 
 
@@ -53,7 +46,7 @@ def test_axis_heading_decomposition_is_exact():
     axis, heading, offset = AxisHeadingAlphaCoder.encode(ANGLES)
     assert offset.abs().max() <= math.pi / 4 + 1e-6
     rebuilt = AxisHeadingAlphaCoder.base_angle(axis, heading) + offset
-    assert wrap_angle(rebuilt - ANGLES).abs().max() < 1e-6
+    assert wrap_to_pi(rebuilt - ANGLES).abs().max() < 1e-6
     # hand cases: 0 -> (0, 0), pi -> (0, 1), pi/2 -> (1, 0), -pi/2 -> (1, 1)
     a, h, _ = AxisHeadingAlphaCoder.encode(torch.tensor([0.1, 3.0, 1.6, -1.6]))
     assert a.tolist() == [0, 0, 1, 1] and h.tolist() == [0, 1, 0, 1]
@@ -73,7 +66,7 @@ def test_loss_trains_free_outputs_to_the_angles(coder):
         loss.backward()
         opt.step()
     assert loss.item() < 0.1 * first
-    err = wrap_angle(coder.decode(pred.detach()) - alpha).abs()
+    err = wrap_to_pi(coder.decode(pred.detach()) - alpha).abs()
     assert err.max() < 0.05
 
 
