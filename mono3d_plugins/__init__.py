@@ -52,9 +52,10 @@ from . import (  # noqa: E402,F401
     evaluation,
     geometry,
     ipd3d,  # noqa: E402,F401  (paper rooms last: they use the floors above)
+    ops,
     registry,
     synthetic,
 )
 
 __all__ = ['__version__', 'check_mm_stack', 'compat', 'datasets', 'evaluation',
-           'geometry', 'ipd3d', 'registry', 'synthetic']
+           'geometry', 'ipd3d', 'ops', 'registry', 'synthetic']
