@@ -50,12 +50,13 @@ from . import (  # noqa: E402,F401
     compat,  # noqa: E402  (patches must precede model building)
     datasets,
     evaluation,
+    gac3d,  # the paper rooms import the floors they use (geometry, ops) themselves
     geometry,
-    ipd3d,  # noqa: E402,F401  (paper rooms last: they use the floors above)
+    ipd3d,
     ops,
     registry,
     synthetic,
 )
 
 __all__ = ['__version__', 'check_mm_stack', 'compat', 'datasets', 'evaluation',
-           'geometry', 'ipd3d', 'ops', 'registry', 'synthetic']
+           'gac3d', 'geometry', 'ipd3d', 'ops', 'registry', 'synthetic']
