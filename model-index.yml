@@ -1,3 +1,4 @@
 Import:
   - configs/quickstart/metafile.yml
   - configs/IPD3D/metafile.yml
+  - configs/GAC3D/metafile.yml
