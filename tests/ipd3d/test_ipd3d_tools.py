@@ -5,71 +5,19 @@ change only the data (tiny synthetic worlds, the real KITTI / nuScenes samples),
 (1 epoch, batch <= 2, smaller inputs through ``--cfg-options``), DCN (off on the CPU) and the
 pretrained-weight download (off).
 """
-import json
-import math
-import re
-from pathlib import Path
-
 import pytest
 from mmengine.config import Config
 
 from mono3d_plugins import synthetic
-from mono3d_plugins.cli.mm_tools import package_config, run_tool
+from mono3d_plugins.cli.mm_tools import package_config
 from mono3d_plugins.datasets import write_kitti_mono3d_infos, write_nuscenes_mono3d_infos
+
+from ..tool_runs import input_size, run_test, run_train, write_config
 
 pytestmark = pytest.mark.slow
 
 SCALE = 0.2  # synthetic nuScenes cameras at 320 x 180, which is also the network input here
-BUDGET = """
-train_dataloader = dict(batch_size={batch}, num_workers=0, persistent_workers=False{train})
-test_dataloader = dict(num_workers=0, persistent_workers=False{test})
-train_cfg = dict(max_epochs=1)
-val_cfg = None  # no validation inside training: tools/test.py evaluates the checkpoint
-val_dataloader = None
-val_evaluator = None
-default_hooks = dict(logger=dict(interval=1), checkpoint=dict(interval=1))
-"""
 NO_DOWNLOAD_NO_DCN = 'model = dict(backbone=dict(init_cfg=None), neck=dict(use_dcn=False))\n'
-ENV = {'OMP_NUM_THREADS': '2'}
-
-
-def write_config(path: Path, base: str, body: str, batch: int = 2, data: dict = None) -> Path:
-    extra = '' if data is None else f', dataset=dict(**{data!r})'
-    path.write_text(f"_base_ = ['mono3d_plugins::IPD3D/{base}.py']\n" + body
-                    + BUDGET.format(batch=batch, train=extra, test=extra))
-    return path
-
-
-def input_size(size, *pipelines):
-    """``--cfg-options`` that set the AffineResize of each ``'<pipeline key>.<index>'``."""
-    return ['--cfg-options'] + [f'{key}.img_scale=({size[0]},{size[1]})' for key in pipelines]
-
-
-def run_train(cfg: Path, work_dir: Path, env=None, options=()) -> Path:
-    run_tool('train.py', [cfg, '--work-dir', work_dir, *options], env={**ENV, **(env or {})})
-    scalars = [json.loads(line) for line in
-               next(work_dir.glob('*/vis_data/scalars.json')).read_text().splitlines()]
-    losses = [s['loss'] for s in scalars if 'loss' in s]
-    assert losses and all(math.isfinite(v) for v in losses)
-    checkpoint = work_dir / 'epoch_1.pth'
-    assert checkpoint.is_file()
-    return checkpoint
-
-
-def run_test(cfg: Path, checkpoint: Path, work_dir: Path, env=None, options=()) -> dict:
-    """tools/test.py; the metrics it logged.
-
-    Floats from the json log; integer metrics (CameraGroupMetric's counts) are null there,
-    so they are read from the text log's last ``Epoch(test)`` line.
-    """
-    run_tool('test.py', [cfg, checkpoint, '--work-dir', work_dir, *options],
-             env={**ENV, **(env or {})})
-    metrics = json.loads(next(work_dir.glob('*/*.json')).read_text().splitlines()[-1])
-    line = [t for t in next(work_dir.glob('*/*.log')).read_text().splitlines()
-            if 'Epoch(test)' in t][-1]
-    for key, value in re.findall(r'(\S+/num_\w+): (\d+)', line):
-        metrics[key] = int(value)
-    return metrics
 
 
 @pytest.fixture(scope='module')
@@ -87,7 +35,7 @@ def synth_root(tmp_path_factory):
      f'model = dict(ipd_neck=dict(virtual_focal={1000.0 * SCALE}))\n'),
 ], ids=['smoke', 'ipd'])
 def test_cpu_pair_trains_on_the_front_camera_and_tests_on_both(synth_root, tmp_path, base, body):
-    cfg = write_config(tmp_path / 'cfg.py', base, body)
+    cfg = write_config(tmp_path / 'cfg.py', f'IPD3D/{base}', body)
     env = {'MONO3D_SYNTH_ROOT': f'{synth_root}/'}
     options = input_size((320, 180), 'train_dataloader.dataset.pipeline.3',
                          'test_dataloader.dataset.datasets.0.pipeline.1',
@@ -110,7 +58,7 @@ def kitti_data(tmp_path, upstream_testdata) -> dict:
 def test_kitti_config_on_the_real_kitti_frames(upstream_testdata, tmp_path):
     data = kitti_data(tmp_path, upstream_testdata)
     body = NO_DOWNLOAD_NO_DCN + f"test_evaluator = dict(ann_file={data['ann_file']!r})\n"
-    cfg = write_config(tmp_path / 'cfg.py', 'ipd3d_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d',
+    cfg = write_config(tmp_path / 'cfg.py', 'IPD3D/ipd3d_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d',
                        body, data=data)
     options = input_size((640, 192), 'train_dataloader.dataset.pipeline.4',
                          'test_dataloader.dataset.pipeline.1')
@@ -129,7 +77,7 @@ def test_nuscenes_training_and_zero_shot_kitti_test(upstream_testdata, tmp_path)
                 data_prefix=spec['data_prefix'])
     # NuScenesMetric needs the devkit's tables, absent here: CameraGroupMetric only
     body = NO_DOWNLOAD_NO_DCN + "test_evaluator = [dict(type='CameraGroupMetric')]\n"
-    cfg = write_config(tmp_path / 'nus.py', 'ipd3d_dla34_dlaneck_gn-all_8xb4-24e_nus-mono3d',
+    cfg = write_config(tmp_path / 'nus.py', 'IPD3D/ipd3d_dla34_dlaneck_gn-all_8xb4-24e_nus-mono3d',
                        body, batch=1, data=data)
     options = input_size((448, 256), 'train_dataloader.dataset.pipeline.3',
                          'test_dataloader.dataset.pipeline.1')
@@ -149,7 +97,7 @@ def test_nuscenes_training_and_zero_shot_kitti_test(upstream_testdata, tmp_path)
             f"test_evaluator = [dict(type='KittiMetric', ann_file={kitti['ann_file']!r},\n"
             "                       metric='bbox')]\n")
     zero_shot = write_config(tmp_path / 'zero_shot.py',
-                             'ipd3d_hourglass104_8xb4-24e_nus-to-kitti-mono3d', body, batch=1,
+                             'IPD3D/ipd3d_hourglass104_8xb4-24e_nus-to-kitti-mono3d', body, batch=1,
                              data=kitti)
     # half of both configs' inputs: the same network-input virtual focal (Phi unchanged)
     metrics = run_test(zero_shot, checkpoint, tmp_path / 'zero_shot',
