@@ -1,0 +1,175 @@
+"""GAC3D's two claims, measured on the synthetic world: depth-adaptive heads and the ground guide.
+
+Train the plain-convolution baseline and GAC3D (the same network with PAC branches guided by
+the rendered dense depth maps) on the synthetic KITTI-like camera, same data, seed and budget,
+each with mmdet3d's own ``tools/train.py`` and the shipped CPU configs; then evaluate both on
+held-out frames with and without the geometric ground guide (an inference-time module: the
+same checkpoints). Reports KITTI AP40 (Car, moderate; CPU rotated IoU), the nuScenes-style
+centre-distance mAP and ATE of :class:`mono3d_plugins.evaluation.CameraGroupMetric`, and the
+depth error of ground-truth objects matched to a prediction in the image (nearest projected
+centre within half the 2D box diagonal). Writes ``results.json`` and ``results.md`` into
+``--out``.
+
+    python benchmarks/gac3d_synthetic_ablation.py --out work_dirs/gac3d_ablation
+"""
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from synthetic_eval import depth_matches, group_metrics
+
+CAMERA = 'kitti'
+METHODS = {
+    'baseline (plain conv)': 'GAC3D/gac3d-baseline_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py',
+    'GAC3D (PAC, external depth)': 'GAC3D/gac3d_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py',
+}
+GROUND_GUIDE_FROM = METHODS['GAC3D (PAC, external depth)']
+KITTI_KEYS = {'Car 3D AP40 mod': 'Car_3D_AP40_moderate_strict',
+              'Car BEV AP40 mod': 'Car_BEV_AP40_moderate_strict',
+              'Car 2D AP40 mod': 'Car_2D_AP40_moderate_strict'}
+
+
+def parse_args(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--out', type=Path, default=Path('work_dirs/gac3d_ablation'))
+    parser.add_argument('--train-frames', type=int, default=240)
+    parser.add_argument('--val-frames', type=int, default=60)
+    parser.add_argument('--epochs', type=int, default=10)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--score-thr', type=float, default=0.2,
+                        help='score threshold of the depth matching')
+    return parser.parse_args(argv)
+
+
+def prepare_data(root: Path, args) -> Path:
+    from mono3d_plugins import synthetic
+    if not (root / f'{CAMERA}_infos_val.pkl').is_file():
+        synthetic.generate(root, frames=args.train_frames, val_frames=args.val_frames,
+                           cameras=(CAMERA, ), seed=args.seed)
+    return root
+
+
+def train(config: Path, work_dir: Path, data_root: Path, args) -> Path:
+    from mono3d_plugins.cli.mm_tools import run_tool
+    checkpoint = work_dir / f'epoch_{args.epochs}.pth'
+    if checkpoint.is_file():
+        return checkpoint
+    options = [f'train_cfg.max_epochs={args.epochs}', f'train_cfg.val_interval={args.epochs + 1}',
+               f'default_hooks.checkpoint.interval={args.epochs}',
+               f'param_scheduler.1.end={args.epochs}',
+               f'param_scheduler.1.milestones=[{max(1, int(0.8 * args.epochs))}]',
+               f'randomness.seed={args.seed}']
+    run_tool('train.py', [config, '--work-dir', work_dir, '--cfg-options', *options],
+             env={'MONO3D_SYNTH_ROOT': f'{data_root}/', 'OMP_NUM_THREADS': '2'},
+             log_file=work_dir.parent / f'{work_dir.name}_train.log')
+    return checkpoint
+
+
+def predict(model, dataset):
+    import torch
+    from mmengine.dataset import pseudo_collate
+    samples = []
+    model.eval()
+    with torch.no_grad():
+        for i in range(len(dataset)):
+            batch = model.data_preprocessor(pseudo_collate([dataset[i]]), training=False)
+            pred = model.predict(batch['inputs'], batch['data_samples'])[0]
+            samples.append(dict(pred=pred, info=dataset.get_data_info(i)))
+    return samples
+
+
+def kitti_metrics(cfg, dataset, samples) -> dict:
+    from mmdet3d.registry import METRICS
+    metric = METRICS.build(cfg.val_evaluator)
+    metric.dataset_meta = dataset.metainfo
+    for s in samples:
+        metric.process({}, [s['pred'].to_dict()])
+    out = metric.evaluate(len(samples))
+    prefix = 'Kitti metric/pred_instances_3d/KITTI/'
+    return {name: out.get(prefix + key) for name, key in KITTI_KEYS.items()}
+
+
+def evaluate(config: Path, checkpoint: Path, data_root: Path, args) -> dict:
+    """Metrics of one checkpoint without and with the ground guide."""
+    from mmdet3d.registry import DATASETS, MODELS, TASK_UTILS
+    from mmengine.config import Config
+    from mmengine.runner import load_checkpoint
+
+    from mono3d_plugins.cli.mm_tools import package_config
+    cfg = Config.fromfile(str(config))
+    cfg.val_evaluator.ann_file = f'{data_root}/{CAMERA}_infos_val.pkl'
+    guide_cfg = Config.fromfile(str(package_config(GROUND_GUIDE_FROM))).model.bbox_head
+    model = MODELS.build(cfg.model)
+    load_checkpoint(model, str(checkpoint), map_location='cpu')
+    dataset = DATASETS.build(dict(cfg.test_dataloader.dataset, data_root=f'{data_root}/'))
+    results = {}
+    for guide in (False, True):
+        model.bbox_head.ground_guide = (TASK_UTILS.build(guide_cfg.ground_guide) if guide
+                                        else None)
+        samples = predict(model, dataset)
+        zz = depth_matches(samples, args.score_thr)
+        dz = zz[:, 1] - zz[:, 0] if len(zz) else np.zeros(0)
+        group = group_metrics(samples, cfg.class_names)
+        results['with ground guide' if guide else 'no ground guide'] = dict(
+            **kitti_metrics(cfg, dataset, samples),
+            mAP=group.get('cam/mAP'), mATE=group.get('cam/mATE'), matched=int(len(zz)),
+            mean_depth_err=float(np.abs(dz).mean()) if len(zz) else None,
+            mean_abs_rel=float((np.abs(dz) / zz[:, 0]).mean()) if len(zz) else None,
+            depth_ratio_median=float(np.median(zz[:, 1] / zz[:, 0])) if len(zz) else None)
+    return results
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    from mmdet3d.utils import register_all_modules
+
+    import mono3d_plugins  # noqa: F401  (registers the plugins)
+    from mono3d_plugins.cli.mm_tools import package_config
+    register_all_modules(init_default_scope=True)
+    out = args.out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    data_root = prepare_data(out / 'data', args)
+    results, times = {}, {}
+    for method, relative in METHODS.items():
+        config = package_config(relative)
+        work_dir = out / Path(relative).stem
+        t0 = time.perf_counter()
+        checkpoint = train(config, work_dir, data_root, args)
+        times[method] = time.perf_counter() - t0
+        results[method] = evaluate(config, checkpoint, data_root, args)
+    lines = [f'# GAC3D ablation (synthetic world, camera `{CAMERA}`, seed {args.seed})', '',
+             f'{args.train_frames} training frames, {args.epochs} epochs (same seed, data and '
+             f'budget for both), {args.val_frames} held-out frames; input 640 x 192.', '',
+             '| method | ground guide | ' + ' | '.join(KITTI_KEYS) +
+             ' | mAP | mATE (m) | matched | mean abs depth err (m) | mean abs-rel | '
+             'median z_pred/z_gt |',
+             '|---|---|' + '---|' * (len(KITTI_KEYS) + 6)]
+
+    def fmt(v, spec='.3f'):
+        return '-' if v is None else format(v, spec)
+
+    for method, per_guide in results.items():
+        for guide, r in per_guide.items():
+            lines.append(f'| {method} | {guide} | '
+                         + ' | '.join(fmt(r[k], '.2f') for k in KITTI_KEYS)
+                         + f' | {fmt(r["mAP"])} | {fmt(r["mATE"])} | {r["matched"]} | '
+                         f'{fmt(r["mean_depth_err"], ".2f")} | {fmt(r["mean_abs_rel"])} | '
+                         f'{fmt(r["depth_ratio_median"])} |')
+    lines += ['', 'Training wall time: ' +
+              ', '.join(f'{m} {t / 60:.1f} min' for m, t in times.items()),
+              f'Total wall time: {(time.perf_counter() - start) / 60:.1f} min']
+    text = '\n'.join(lines) + '\n'
+    (out / 'results.md').write_text(text)
+    (out / 'results.json').write_text(json.dumps(
+        dict(args={k: str(v) for k, v in vars(args).items()}, results=results, times=times),
+        indent=1))
+    print(text)
+    print(f'written: {out / "results.md"}')
+
+
+if __name__ == '__main__':
+    main()
