@@ -17,8 +17,14 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
-from synthetic_eval import depth_matches, group_metrics
+from synthetic_eval import (
+    depth_matches,
+    depth_summary,
+    fmt,
+    group_metrics,
+    predict_samples,
+    train_config,
+)
 
 CAMERA = 'kitti'
 METHODS = {
@@ -52,35 +58,6 @@ def prepare_data(root: Path, args) -> Path:
     return root
 
 
-def train(config: Path, work_dir: Path, data_root: Path, args) -> Path:
-    from mono3d_plugins.cli.mm_tools import run_tool
-    checkpoint = work_dir / f'epoch_{args.epochs}.pth'
-    if checkpoint.is_file():
-        return checkpoint
-    options = [f'train_cfg.max_epochs={args.epochs}', f'train_cfg.val_interval={args.epochs + 1}',
-               f'default_hooks.checkpoint.interval={args.epochs}',
-               f'param_scheduler.1.end={args.epochs}',
-               f'param_scheduler.1.milestones=[{max(1, int(0.8 * args.epochs))}]',
-               f'randomness.seed={args.seed}']
-    run_tool('train.py', [config, '--work-dir', work_dir, '--cfg-options', *options],
-             env={'MONO3D_SYNTH_ROOT': f'{data_root}/', 'OMP_NUM_THREADS': '2'},
-             log_file=work_dir.parent / f'{work_dir.name}_train.log')
-    return checkpoint
-
-
-def predict(model, dataset):
-    import torch
-    from mmengine.dataset import pseudo_collate
-    samples = []
-    model.eval()
-    with torch.no_grad():
-        for i in range(len(dataset)):
-            batch = model.data_preprocessor(pseudo_collate([dataset[i]]), training=False)
-            pred = model.predict(batch['inputs'], batch['data_samples'])[0]
-            samples.append(dict(pred=pred, info=dataset.get_data_info(i)))
-    return samples
-
-
 def kitti_metrics(cfg, dataset, samples) -> dict:
     from mmdet3d.registry import METRICS
     metric = METRICS.build(cfg.val_evaluator)
@@ -109,16 +86,11 @@ def evaluate(config: Path, checkpoint: Path, data_root: Path, args) -> dict:
     for guide in (False, True):
         model.bbox_head.ground_guide = (TASK_UTILS.build(guide_cfg.ground_guide) if guide
                                         else None)
-        samples = predict(model, dataset)
-        zz = depth_matches(samples, args.score_thr)
-        dz = zz[:, 1] - zz[:, 0] if len(zz) else np.zeros(0)
+        samples = predict_samples(model, dataset)
         group = group_metrics(samples, cfg.class_names)
         results['with ground guide' if guide else 'no ground guide'] = dict(
-            **kitti_metrics(cfg, dataset, samples),
-            mAP=group.get('cam/mAP'), mATE=group.get('cam/mATE'), matched=int(len(zz)),
-            mean_depth_err=float(np.abs(dz).mean()) if len(zz) else None,
-            mean_abs_rel=float((np.abs(dz) / zz[:, 0]).mean()) if len(zz) else None,
-            depth_ratio_median=float(np.median(zz[:, 1] / zz[:, 0])) if len(zz) else None)
+            **kitti_metrics(cfg, dataset, samples), mAP=group.get('cam/mAP'),
+            mATE=group.get('cam/mATE'), **depth_summary(depth_matches(samples, args.score_thr)))
     return results
 
 
@@ -138,7 +110,7 @@ def main(argv=None):
         config = package_config(relative)
         work_dir = out / Path(relative).stem
         t0 = time.perf_counter()
-        checkpoint = train(config, work_dir, data_root, args)
+        checkpoint = train_config(config, work_dir, data_root, args.epochs, args.seed)
         times[method] = time.perf_counter() - t0
         results[method] = evaluate(config, checkpoint, data_root, args)
     lines = [f'# GAC3D ablation (synthetic world, camera `{CAMERA}`, seed {args.seed})', '',
@@ -148,9 +120,6 @@ def main(argv=None):
              ' | mAP | mATE (m) | matched | mean abs depth err (m) | mean abs-rel | '
              'median z_pred/z_gt |',
              '|---|---|' + '---|' * (len(KITTI_KEYS) + 6)]
-
-    def fmt(v, spec='.3f'):
-        return '-' if v is None else format(v, spec)
 
     for method, per_guide in results.items():
         for guide, r in per_guide.items():

@@ -23,7 +23,14 @@ import time
 from pathlib import Path
 
 import numpy as np
-from synthetic_eval import depth_matches, group_metrics
+from synthetic_eval import (
+    depth_matches,
+    depth_summary,
+    fmt,
+    group_metrics,
+    predict_samples,
+    train_config,
+)
 
 TRAIN_CAMERA = 'nus_front'
 TEST_CAMERAS = ('nus_front', 'nus_rear', 'kitti')
@@ -72,28 +79,14 @@ def prepare_data(out: Path, args) -> dict:
 
 
 def train(config: Path, work_dir: Path, data_root: Path, affine_index: int, args) -> Path:
-    from mono3d_plugins.cli.mm_tools import run_tool
-    checkpoint = work_dir / f'epoch_{args.epochs}.pth'
-    if checkpoint.is_file():
-        return checkpoint
     size = input_size(TRAIN_CAMERA, args.scale)
-    options = [f'train_cfg.max_epochs={args.epochs}', f'train_cfg.val_interval={args.epochs + 1}',
-               f'default_hooks.checkpoint.interval={args.epochs}',
-               f'param_scheduler.1.end={args.epochs}',
-               f'param_scheduler.1.milestones=[{max(1, int(0.8 * args.epochs))}]',
-               f'randomness.seed={args.seed}',
-               f'train_dataloader.dataset.pipeline.{affine_index}.img_scale=({size[0]},{size[1]})']
-    run_tool('train.py', [config, '--work-dir', work_dir, '--cfg-options', *options],
-             env={'MONO3D_SYNTH_ROOT': f'{data_root}/', 'OMP_NUM_THREADS': '2'},
-             log_file=work_dir.parent / f'{work_dir.name}_train.log')
-    return checkpoint
+    return train_config(config, work_dir, data_root, args.epochs, args.seed, [
+        f'train_dataloader.dataset.pipeline.{affine_index}.img_scale=({size[0]},{size[1]})'])
 
 
 def predict_camera(model, cfg, data_root: Path, camera: str, image_level: bool, args):
     """Run the model over one test camera's val set; returns per-sample dicts."""
-    import torch
     from mmdet3d.registry import DATASETS
-    from mmengine.dataset import pseudo_collate
     size = input_size(camera, args.scale)
     pipeline = [dict(type='LoadImageFromFileMono3D'),
                 *([cfg.virtual_camera] if image_level else []),
@@ -104,14 +97,7 @@ def predict_camera(model, cfg, data_root: Path, camera: str, image_level: bool, 
         data_prefix=dict(img=f'images/{camera}'), pipeline=pipeline, test_mode=True,
         modality=dict(use_lidar=False, use_camera=True), box_type_3d='Camera',
         metainfo=dict(classes=list(cfg.class_names))))
-    samples = []
-    model.eval()
-    with torch.no_grad():
-        for i in range(len(dataset)):
-            batch = model.data_preprocessor(pseudo_collate([dataset[i]]), training=False)
-            pred = model.predict(batch['inputs'], batch['data_samples'])[0]
-            samples.append(dict(pred=pred, info=dataset.get_data_info(i)))
-    return samples
+    return predict_samples(model, dataset)
 
 
 def evaluate(config: Path, checkpoint: Path, data_root: Path, image_level: bool, args) -> dict:
@@ -130,13 +116,8 @@ def evaluate(config: Path, checkpoint: Path, data_root: Path, image_level: bool,
         samples = predict_camera(model, cfg, data_root, camera, image_level, args)
         zz = depth_matches(samples, args.score_thr)
         group = group_metrics(samples, cfg.class_names)
-        dz = zz[:, 1] - zz[:, 0] if len(zz) else np.zeros(0)
         per_camera[camera] = dict(
-            matched=int(len(zz)),
-            depth_ratio_median=float(np.median(zz[:, 1] / zz[:, 0])) if len(zz) else None,
-            mean_depth_err=float(np.abs(dz).mean()) if len(zz) else None,
-            mean_abs_rel=float((np.abs(dz) / zz[:, 0]).mean()) if len(zz) else None,
-            mAP=group.get('cam/mAP'), mATE=group.get('cam/mATE'),
+            **depth_summary(zz), mAP=group.get('cam/mAP'), mATE=group.get('cam/mATE'),
             pairs=zz.tolist())
     return per_camera
 
@@ -190,9 +171,6 @@ def main(argv=None):
              '| method | camera | f (px) | f_train/f | matched | median z_pred/z_gt | '
              'mean abs depth err (m) | mean abs-rel | mAP | mATE (m) |',
              '|---|---|---|---|---|---|---|---|---|---|']
-
-    def fmt(v, spec='.3f'):
-        return '-' if v is None else format(v, spec)
 
     for method, per_camera in results.items():
         for camera, r in per_camera.items():

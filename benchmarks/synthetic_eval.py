@@ -1,7 +1,58 @@
-"""Evaluation shared by the synthetic-world benchmarks: image-space depth matching and the
-nuScenes-style metrics of :class:`mono3d_plugins.evaluation.CameraGroupMetric` over
-per-sample predictions (``dict(pred=Det3DDataSample, info=dataset data info)``)."""
+"""Shared by the synthetic-world benchmarks: training a shipped config with mmdet3d's
+``tools/train.py`` on a budget, predicting over a dataset, and the evaluation of per-sample
+predictions (``dict(pred=Det3DDataSample, info=dataset data info)``): image-space depth
+matching, the nuScenes-style metrics of :class:`mono3d_plugins.evaluation.CameraGroupMetric`
+and the depth-error summary."""
+from pathlib import Path
+from typing import Sequence
+
 import numpy as np
+
+
+def train_config(config: Path, work_dir: Path, data_root: Path, epochs: int, seed: int,
+                 extra_options: Sequence[str] = ()) -> Path:
+    """Train ``config`` on the synthetic data in ``data_root`` for ``epochs`` (LR step at 80%)
+    with ``seed``; returns the final checkpoint (kept: a second call trains nothing)."""
+    from mono3d_plugins.cli.mm_tools import run_tool
+    checkpoint = work_dir / f'epoch_{epochs}.pth'
+    if checkpoint.is_file():
+        return checkpoint
+    options = [f'train_cfg.max_epochs={epochs}', f'train_cfg.val_interval={epochs + 1}',
+               f'default_hooks.checkpoint.interval={epochs}', f'param_scheduler.1.end={epochs}',
+               f'param_scheduler.1.milestones=[{max(1, int(0.8 * epochs))}]',
+               f'randomness.seed={seed}', *extra_options]
+    run_tool('train.py', [config, '--work-dir', work_dir, '--cfg-options', *options],
+             env={'MONO3D_SYNTH_ROOT': f'{data_root}/', 'OMP_NUM_THREADS': '2'},
+             log_file=work_dir.parent / f'{work_dir.name}_train.log')
+    return checkpoint
+
+
+def predict_samples(model, dataset) -> list:
+    """The model's prediction for every sample of a test-mode dataset, one at a time."""
+    import torch
+    from mmengine.dataset import pseudo_collate
+    samples = []
+    model.eval()
+    with torch.no_grad():
+        for i in range(len(dataset)):
+            batch = model.data_preprocessor(pseudo_collate([dataset[i]]), training=False)
+            pred = model.predict(batch['inputs'], batch['data_samples'])[0]
+            samples.append(dict(pred=pred, info=dataset.get_data_info(i)))
+    return samples
+
+
+def depth_summary(zz: np.ndarray) -> dict:
+    """Count, mean abs error, mean abs-rel and median ratio of ``(z_gt, z_pred)`` pairs."""
+    if not len(zz):
+        return dict(matched=0, depth_ratio_median=None, mean_depth_err=None, mean_abs_rel=None)
+    dz = np.abs(zz[:, 1] - zz[:, 0])
+    return dict(matched=int(len(zz)), depth_ratio_median=float(np.median(zz[:, 1] / zz[:, 0])),
+                mean_depth_err=float(dz.mean()), mean_abs_rel=float((dz / zz[:, 0]).mean()))
+
+
+def fmt(value, spec: str = '.3f') -> str:
+    """A table cell: ``-`` for a missing value."""
+    return '-' if value is None else format(value, spec)
 
 
 def project(points: np.ndarray, cam2img) -> np.ndarray:
