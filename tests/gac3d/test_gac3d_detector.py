@@ -13,6 +13,7 @@ from mmengine.dataset import pseudo_collate
 
 from mono3d_plugins import synthetic
 from mono3d_plugins.datasets import write_kitti_mono3d_infos
+from mono3d_plugins.gac3d.gac3d_head import HEAD_NAMES
 from mono3d_plugins.ops import PacConv2d
 
 CONFIGS = Path(__file__).resolve().parents[2] / 'projects' / 'GAC3D' / 'configs'
@@ -142,3 +143,16 @@ def test_loss_ramp_hook_sets_the_training_progress():
     with pytest.raises(TypeError, match='train_progress'):
         hook.before_train_iter(SimpleNamespace(model=torch.nn.Linear(1, 1), iter=0,
                                                max_iters=1), batch_idx=0)
+
+
+def test_variant_guidance_gives_each_branch_its_own_depth_net(synth_root):
+    cfg = load(CPU)
+    cfg.model.depth_guidance.head_names = list(HEAD_NAMES)
+    model = small_model(cfg)
+    assert sorted(model.depth_guidance.depth_nets) == sorted(HEAD_NAMES)
+    train = batch_from(cfg.train_dataloader.dataset, synth_root)
+    losses, _ = loss_and_predict(model, train, batch_from(cfg.test_dataloader.dataset,
+                                                          synth_root))
+    assert set(losses) == HEAD_LOSSES
+    for name in HEAD_NAMES:  # every branch's guidance network is trained by its branch
+        assert model.depth_guidance.depth_nets[name][0].weight.grad.abs().sum() > 0, name
