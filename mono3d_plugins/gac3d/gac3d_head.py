@@ -132,7 +132,7 @@ class _Branch(nn.Module):
 
     def forward(self, x: Tensor, guidance: Optional[Tensor]) -> Tensor:
         y = self.conv(x, guidance) if self.use_pac else self.conv(x)
-        return self.out(F.relu(y))
+        return self.out(F.relu(y, inplace=True))
 
 
 def _as_matrix(values, like: Tensor) -> Tensor:

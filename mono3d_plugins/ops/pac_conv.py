@@ -148,7 +148,10 @@ class _PacConv2dFunction(torch.autograd.Function):
         kern, _ = _kernel_maps(taps.pad(guidance), taps, kernel_type, alpha, lam)
         # The bias is added by the first GEMM, unless the sum is normalised first.
         fold_bias = bias is not None and not normalize
-        out = bias.view(1, cout, 1).expand(b, cout, hw) if fold_bias else None
+        # the output is the base tensor, not a view of one made here, so that callers may
+        # modify it in place (e.g. ReLU(inplace=True)); the GEMMs write into its flat view
+        result = x.new_empty(b, cout, ho, wo)
+        out = result.view(b, cout, hw)
         buf = x.new_empty(b * min(TAP_GROUP, k * k) * cin * hw)
         for group in taps.groups:
             n = len(group)
@@ -157,19 +160,21 @@ class _PacConv2dFunction(torch.autograd.Function):
                 torch.mul(taps.window(xp, t), kern[:, t:t + 1], out=prod[:, i])
             w_g = _group_weight(weight, group).expand(b, cout, n * cin)
             if group.start == 0:  # out = [bias +] W_0 @ (x_0 K_0): no zero-filled start
-                out = (torch.baddbmm(out, w_g, prod.view(b, n * cin, hw)) if fold_bias
-                       else torch.bmm(w_g, prod.view(b, n * cin, hw)))
+                if fold_bias:
+                    torch.baddbmm(bias.view(1, cout, 1).expand(b, cout, hw), w_g,
+                                  prod.view(b, n * cin, hw), out=out)
+                else:
+                    torch.bmm(w_g, prod.view(b, n * cin, hw), out=out)
             else:
                 out.baddbmm_(w_g, prod.view(b, n * cin, hw))
-        out = out.view(b, cout, ho, wo)
         if normalize:
-            out.div_(_kernel_sum(kern, taps.valid(x)))
+            result.div_(_kernel_sum(kern, taps.valid(x)))
             if bias is not None:
-                out.add_(bias.view(1, cout, 1, 1))
+                result.add_(bias.view(1, cout, 1, 1))
 
         ctx.save_for_backward(x, guidance, weight, alpha, lam)
         ctx.conf = (taps, kernel_type, normalize, bias is not None)
-        return out
+        return result
 
     @staticmethod
     @once_differentiable

@@ -256,6 +256,22 @@ def _saved_bytes(fn):
     return sum(storages.values()), out
 
 
+@pytest.mark.parametrize('normalize', [False, True])
+def test_output_can_be_modified_in_place(normalize):
+    """ReLU(inplace=True) after the op (a plain 3x3 -> ReLU head) gives the same gradients."""
+    torch.manual_seed(0)
+    x = torch.randn(2, 4, 7, 9, dtype=torch.float64, requires_grad=True)
+    g = torch.randn(2, 1, 7, 9, dtype=torch.float64)
+    w = torch.randn(5, 4, 3, 3, dtype=torch.float64, requires_grad=True)
+    b = torch.randn(5, dtype=torch.float64, requires_grad=True)
+    grads = []
+    for inplace in (True, False):
+        out = F.relu(pac_conv2d(x, g, w, b, padding=1, normalize=normalize), inplace=inplace)
+        grads.append(torch.autograd.grad(out.square().sum(), (x, w, b)))
+    for got, want in zip(*grads):
+        assert torch.allclose(got, want, atol=1e-12)
+
+
 @pytest.mark.parametrize('normalize, kernel_type', [(False, 'gaussian'), (True, 'inv')])
 def test_autograd_keeps_only_input_guidance_weight(normalize, kernel_type):
     """No ``k^2`` blow-up: what backward keeps is the leaves, not unfolded activations (the
