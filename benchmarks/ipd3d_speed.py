@@ -10,7 +10,9 @@ so the metas (``cam2img``, ``trans_mat``) are real and IPD zooms by s = 1000 / 7
 
 Reported: the IPDNeck forward time as a fraction of the whole IPD3D forward (target <= 3%);
 IPD3D inference throughput relative to SMOKE (target >= 0.95x); parameter counts.
-Timings interleave the models, ``--repeats`` times after ``--warmup`` runs; medians.
+Both models carry the same weights wherever the shapes agree (all but the ORC-widened 1x1
+regression conv), so they decode the same peaks. Timings interleave the models in ABBA order,
+``--repeats`` times after ``--warmup`` runs; medians.
 
     python benchmarks/ipd3d_speed.py [--repeats 7]
 """
@@ -45,6 +47,13 @@ def build_models():
     ipd_cfg.bbox_head.update(class_groups=None, use_orc=True, orc_score=True)
     torch.manual_seed(0)
     smoke, ipd = MODELS.build(smoke_cfg), MODELS.build(ipd_cfg)
+    # the same weights wherever the shapes agree (all but the ORC-widened 1x1 regression
+    # conv), so both heads decode the same peaks: random, different weights would change
+    # how many detections pass the score threshold and so the post-processing time
+    ipd_state = ipd.state_dict()
+    shared = {k: v for k, v in smoke.state_dict().items()
+              if k in ipd_state and ipd_state[k].shape == v.shape}
+    ipd.load_state_dict(shared, strict=False)
     return cfg, smoke.eval(), ipd.eval()
 
 
@@ -89,7 +98,12 @@ def main(argv=None):
 
         runs = {'SMOKE predict': [], 'IPD3D predict': [], 'IPDNeck forward': []}
         for i in range(args.warmup + args.repeats):
-            times = (timed(predict, smoke), timed(predict, ipd), timed(neck_only))
+            # ABBA order: neither model always runs first (allocator / cache state)
+            if i % 2:
+                t_ipd, t_smoke = timed(predict, ipd), timed(predict, smoke)
+            else:
+                t_smoke, t_ipd = timed(predict, smoke), timed(predict, ipd)
+            times = (t_smoke, t_ipd, timed(neck_only))
             if i >= args.warmup:
                 for key, t in zip(runs, times):
                     runs[key].append(t)
@@ -109,7 +123,7 @@ def main(argv=None):
             '\n'.join(f'| {k} | {v} |' for k, v in rows) +
             f'\n\nDLA-34 + DLANeck (DCN off), 1x3x384x1280, CPU, torch '
             f'{torch.__version__}, {torch.get_num_threads()} threads, median of '
-            f'{args.repeats} interleaved runs.\n')
+            f'{args.repeats} interleaved (ABBA) runs, shared weights.\n')
     print(text)
     return rows
 
