@@ -10,11 +10,15 @@ depth error of ground-truth objects matched to a prediction in the image (neares
 centre within half the 2D box diagonal). Writes ``results.json`` and ``results.md`` into
 ``--out``.
 
-    python benchmarks/gac3d_synthetic_ablation.py --out work_dirs/gac3d_ablation
+    python benchmarks/gac3d_synthetic_ablation.py --out work_dirs/gac3d_ablation \
+        [--input-size 320 96] [--jobs 2]
+
+``--jobs 2`` trains both models at once, one thread each (same budget: iterations, not time).
 """
 import argparse
 import json
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from synthetic_eval import (
@@ -47,6 +51,10 @@ def parse_args(argv=None):
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--score-thr', type=float, default=0.2,
                         help='score threshold of the depth matching')
+    parser.add_argument('--input-size', type=int, nargs=2, default=(640, 192),
+                        metavar=('W', 'H'), help='network input (AffineResize img_scale)')
+    parser.add_argument('--jobs', type=int, default=1,
+                        help='trainings run at once (each on 2 / jobs threads)')
     return parser.parse_args(argv)
 
 
@@ -56,6 +64,14 @@ def prepare_data(root: Path, args) -> Path:
         synthetic.generate(root, frames=args.train_frames, val_frames=args.val_frames,
                            cameras=(CAMERA, ), seed=args.seed)
     return root
+
+
+def resize_keys(cfg) -> list:
+    """Config keys of the ``img_scale`` of every AffineResize in the train / test pipelines."""
+    return [f'{key}.dataset.pipeline.{i}.img_scale'
+            for key in ('train_dataloader', 'test_dataloader')
+            for i, t in enumerate(cfg[key].dataset.pipeline)
+            if t['type'].startswith('AffineResize')]
 
 
 def kitti_metrics(cfg, dataset, samples) -> dict:
@@ -77,6 +93,7 @@ def evaluate(config: Path, checkpoint: Path, data_root: Path, args) -> dict:
 
     from mono3d_plugins.cli.mm_tools import package_config
     cfg = Config.fromfile(str(config))
+    cfg.merge_from_dict({key: tuple(args.input_size) for key in resize_keys(cfg)})
     cfg.val_evaluator.ann_file = f'{data_root}/{CAMERA}_infos_val.pkl'
     guide_cfg = Config.fromfile(str(package_config(GROUND_GUIDE_FROM))).model.bbox_head
     model = MODELS.build(cfg.model)
@@ -97,6 +114,7 @@ def evaluate(config: Path, checkpoint: Path, data_root: Path, args) -> dict:
 def main(argv=None):
     args = parse_args(argv)
     from mmdet3d.utils import register_all_modules
+    from mmengine.config import Config
 
     import mono3d_plugins  # noqa: F401  (registers the plugins)
     from mono3d_plugins.cli.mm_tools import package_config
@@ -105,17 +123,28 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     data_root = prepare_data(out / 'data', args)
-    results, times = {}, {}
-    for method, relative in METHODS.items():
-        config = package_config(relative)
-        work_dir = out / Path(relative).stem
+    configs = {method: package_config(relative) for method, relative in METHODS.items()}
+    size = '({},{})'.format(*args.input_size)
+    # parsed here, not in the threads: mmengine's config parsing is not thread-safe
+    resize = {method: [f'{key}={size}' for key in resize_keys(Config.fromfile(str(config)))]
+              for method, config in configs.items()}
+
+    def run(method):
         t0 = time.perf_counter()
-        checkpoint = train_config(config, work_dir, data_root, args.epochs, args.seed)
-        times[method] = time.perf_counter() - t0
-        results[method] = evaluate(config, checkpoint, data_root, args)
+        checkpoint = train_config(configs[method], out / configs[method].stem, data_root,
+                                  args.epochs, args.seed, resize[method],
+                                  threads=max(1, 2 // args.jobs))
+        return checkpoint, time.perf_counter() - t0
+
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        trained = dict(zip(configs, pool.map(run, configs)))
+    times = {method: t for method, (_, t) in trained.items()}
+    results = {method: evaluate(configs[method], checkpoint, data_root, args)
+               for method, (checkpoint, _) in trained.items()}
     lines = [f'# GAC3D ablation (synthetic world, camera `{CAMERA}`, seed {args.seed})', '',
              f'{args.train_frames} training frames, {args.epochs} epochs (same seed, data and '
-             f'budget for both), {args.val_frames} held-out frames; input 640 x 192.', '',
+             f'budget for both), {args.val_frames} held-out frames; input '
+             f'{args.input_size[0]} x {args.input_size[1]}.', '',
              '| method | ground guide | ' + ' | '.join(KITTI_KEYS) +
              ' | mAP | mATE (m) | matched | mean abs depth err (m) | mean abs-rel | '
              'median z_pred/z_gt |',

@@ -10,9 +10,10 @@ import numpy as np
 
 
 def train_config(config: Path, work_dir: Path, data_root: Path, epochs: int, seed: int,
-                 extra_options: Sequence[str] = ()) -> Path:
+                 extra_options: Sequence[str] = (), threads: int = 2) -> Path:
     """Train ``config`` on the synthetic data in ``data_root`` for ``epochs`` (LR step at 80%)
-    with ``seed``; returns the final checkpoint (kept: a second call trains nothing)."""
+    with ``seed`` on ``threads`` CPU threads; returns the final checkpoint (kept: a second
+    call trains nothing)."""
     from mono3d_plugins.cli.mm_tools import run_tool
     checkpoint = work_dir / f'epoch_{epochs}.pth'
     if checkpoint.is_file():
@@ -22,7 +23,7 @@ def train_config(config: Path, work_dir: Path, data_root: Path, epochs: int, see
                f'param_scheduler.1.milestones=[{max(1, int(0.8 * epochs))}]',
                f'randomness.seed={seed}', *extra_options]
     run_tool('train.py', [config, '--work-dir', work_dir, '--cfg-options', *options],
-             env={'MONO3D_SYNTH_ROOT': f'{data_root}/', 'OMP_NUM_THREADS': '2'},
+             env={'MONO3D_SYNTH_ROOT': f'{data_root}/', 'OMP_NUM_THREADS': str(threads)},
              log_file=work_dir.parent / f'{work_dir.name}_train.log')
     return checkpoint
 
