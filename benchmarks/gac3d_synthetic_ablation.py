@@ -10,10 +10,11 @@ depth error of ground-truth objects matched to a prediction in the image (neares
 centre within half the 2D box diagonal). Writes ``results.json`` and ``results.md`` into
 ``--out``.
 
-    python benchmarks/gac3d_synthetic_ablation.py --out work_dirs/gac3d_ablation \
-        [--input-size 320 96] [--jobs 2]
+    python benchmarks/gac3d_synthetic_ablation.py --out work_dirs/gac3d_ablation
 
-``--jobs 2`` trains both models at once, one thread each (same budget: iterations, not time).
+Defaults: 240 / 60 frames, 15 epochs, input 320 x 96 (the shipped CPU configs use 640 x 192;
+a quarter of the pixels fits a 2-core budget), both trainings at once on one thread each
+(``--jobs 2``: the same budget in iterations, not in time).
 """
 import argparse
 import json
@@ -47,13 +48,13 @@ def parse_args(argv=None):
     parser.add_argument('--out', type=Path, default=Path('work_dirs/gac3d_ablation'))
     parser.add_argument('--train-frames', type=int, default=240)
     parser.add_argument('--val-frames', type=int, default=60)
-    parser.add_argument('--epochs', type=int, default=10)
+    parser.add_argument('--epochs', type=int, default=15)
     parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--score-thr', type=float, default=0.2,
+    parser.add_argument('--score-thr', type=float, default=0.05,
                         help='score threshold of the depth matching')
-    parser.add_argument('--input-size', type=int, nargs=2, default=(640, 192),
+    parser.add_argument('--input-size', type=int, nargs=2, default=(320, 96),
                         metavar=('W', 'H'), help='network input (AffineResize img_scale)')
-    parser.add_argument('--jobs', type=int, default=1,
+    parser.add_argument('--jobs', type=int, default=2,
                         help='trainings run at once (each on 2 / jobs threads)')
     return parser.parse_args(argv)
 
