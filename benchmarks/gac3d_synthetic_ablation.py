@@ -1,10 +1,11 @@
 """GAC3D's two claims, measured on the synthetic world: depth-adaptive heads and the ground guide.
 
-Train the plain-convolution baseline and GAC3D (the same network with PAC branches guided by
-the rendered dense depth maps) on the synthetic KITTI-like camera, same data, seed and budget,
-each with mmdet3d's own ``tools/train.py`` and the shipped CPU configs; then evaluate both on
-held-out frames with and without the geometric ground guide (an inference-time module: the
-same checkpoints). Reports KITTI AP40 (Car, moderate; CPU rotated IoU), the nuScenes-style
+Train the plain-convolution baseline, GAC3D (the same network with PAC branches guided by
+the rendered dense depth maps) and GAC3D-E2E (guided by an internal, unsupervised depth branch
+instead) on the synthetic KITTI-like camera, same data, seed and budget, each with mmdet3d's
+own ``tools/train.py`` and the shipped CPU configs; then evaluate each on held-out frames
+with and without the geometric ground guide (an inference-time module: the same
+checkpoints). Reports KITTI AP40 (Car, moderate; CPU rotated IoU), the nuScenes-style
 centre-distance mAP and ATE of :class:`mono3d_plugins.evaluation.CameraGroupMetric`, and the
 depth error of ground-truth objects matched to a prediction in the image (nearest projected
 centre within half the 2D box diagonal). Writes ``results.json`` and ``results.md`` into
@@ -35,6 +36,8 @@ CAMERA = 'kitti'
 METHODS = {
     'baseline (plain conv)': 'GAC3D/gac3d-baseline_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py',
     'GAC3D (PAC, external depth)': 'GAC3D/gac3d_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py',
+    'GAC3D-E2E (PAC, depth branch)':
+        'GAC3D/gac3d-e2e_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py',
 }
 GROUND_GUIDE_FROM = METHODS['GAC3D (PAC, external depth)']
 KITTI_KEYS = {'Car 3D AP40 mod': 'Car_3D_AP40_moderate_strict',
@@ -56,6 +59,7 @@ def parse_args(argv=None):
                         metavar=('W', 'H'), help='network input (AffineResize img_scale)')
     parser.add_argument('--jobs', type=int, default=2,
                         help='trainings run at once (each on 2 / jobs threads)')
+    parser.add_argument('--methods', nargs='+', choices=list(METHODS), default=list(METHODS))
     return parser.parse_args(argv)
 
 
@@ -124,7 +128,7 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     data_root = prepare_data(out / 'data', args)
-    configs = {method: package_config(relative) for method, relative in METHODS.items()}
+    configs = {method: package_config(METHODS[method]) for method in args.methods}
     size = '({},{})'.format(*args.input_size)
     # parsed here, not in the threads: mmengine's config parsing is not thread-safe
     resize = {method: [f'{key}={size}' for key in resize_keys(Config.fromfile(str(config)))]

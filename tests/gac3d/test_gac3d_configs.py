@@ -23,6 +23,7 @@ EXPECTED = {
     'gac3d-e2e_dla34-dlaneck_1xb8-70e_kitti-mono3d',
     'gac3d_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d',
     'gac3d-baseline_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d',
+    'gac3d-e2e_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d',
 }
 
 
@@ -83,6 +84,9 @@ def test_cpu_configs_switch_dcn_off_and_differ_only_in_the_head_switches():
     assert gac3d.randomness == baseline.randomness and gac3d.train_cfg == baseline.train_cfg
     assert baseline.model.depth_guidance is None
     assert not baseline.model.bbox_head.use_pac and baseline.model.bbox_head.ground_guide is None
+    e2e = load('gac3d-e2e_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d')
+    assert e2e.train_dataloader == gac3d.train_dataloader
+    assert e2e.model.depth_guidance.mode == 'e2e' and 'loss_depth' not in e2e.model.depth_guidance
 
 
 def test_head_matches_the_thesis_table_11_1():

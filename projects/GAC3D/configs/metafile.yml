@@ -165,3 +165,21 @@ Models:
         Metrics: {}
     Weights: null
     # CPU-sized baseline, synthetic world
+  - Name: gac3d-e2e_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d
+    In Collection: GAC3D
+    Config: configs/GAC3D/gac3d-e2e_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py
+    Metadata:
+      Training Data: synthetic world (mono3d_plugins.synthetic)
+      Training Resources: 2-core CPU
+      Architecture:
+        - ResNet-18
+        - CTResNetNeck
+        - PacConv2d
+        - DepthGuidance (e2e, unsupervised)
+        - GroundGuide
+    Results:
+      - Task: 3D Object Detection
+        Dataset: synthetic
+        Metrics: {}
+    Weights: null
+    # CPU-sized GAC3D-E2E, synthetic world
