@@ -72,10 +72,10 @@ from mmdet3d.utils import InstanceList, OptConfigType
 from mmengine.structures import InstanceData
 from torch import Tensor, nn
 
-from mono3d_plugins.geometry.intrinsics import to_4x4
 from mono3d_plugins.geometry.keypoints import (
     alpha_to_yaw,
     box3d_keypoints,
+    cam2img_4x4,
     project_points,
     solve_center_from_keypoints,
     wrap_to_pi,
@@ -133,10 +133,6 @@ class _Branch(nn.Module):
     def forward(self, x: Tensor, guidance: Optional[Tensor]) -> Tensor:
         y = self.conv(x, guidance) if self.use_pac else self.conv(x)
         return self.out(F.relu(y, inplace=True))
-
-
-def _as_matrix(values, like: Tensor) -> Tensor:
-    return like.new_tensor(values)
 
 
 @MODELS.register_module()
@@ -308,11 +304,11 @@ class GAC3DHead(BaseMono3DDenseHead):
                                          min_overlap=self.gaussian_min_overlap)
                 gen_gaussian_target(heatmap[b, labels[j]], cells[j].tolist(),
                                     max(0, int(radius)))
-            cam2img = torch.as_tensor(to_4x4(meta['cam2img']), dtype=torch.float32,
-                                      device=device)
-            trans = _as_matrix(meta['trans_mat'], boxes_2d).reshape(3, 3)
+            cam2img = cam2img_4x4(meta['cam2img'], n, device=device,
+                                  where=f'GAC3DHead ({meta.get("img_path")})')
+            trans = boxes_2d.new_tensor(meta['trans_mat']).reshape(3, 3)
             points = box3d_keypoints(boxes_3d.tensor[:, :7])
-            uv, depth = project_points(points, cam2img[None])
+            uv, depth = project_points(points, cam2img)
             uv_feat = uv @ trans[:2, :2].T + trans[:2, 2]
             inside = ((depth > 0) & (uv_feat[..., 0] >= 0) & (uv_feat[..., 0] < feat_w)
                       & (uv_feat[..., 1] >= 0) & (uv_feat[..., 1] < feat_h))
@@ -330,7 +326,7 @@ class GAC3DHead(BaseMono3DDenseHead):
                 wrap_to_pi(boxes_3d.yaw - torch.atan2(gravity[:, 0], gravity[:, 2])))
             per_object['center'].append(gravity)
             per_object['boxes'].append(boxes_3d.tensor[:, :7])
-            per_object['cam2img'].append(cam2img.expand(n, 4, 4))
+            per_object['cam2img'].append(cam2img)
             per_object['inv_trans'].append(torch.linalg.inv(trans).expand(n, 3, 3))
         targets = {k: (torch.cat(v) if v else None) for k, v in per_object.items()}
         targets['heatmap'] = heatmap
@@ -448,7 +444,8 @@ class GAC3DHead(BaseMono3DDenseHead):
             values = {name: transpose_and_gather_feat(outs[name][b:b + 1], inds[b:b + 1])[0]
                       for name in HEAD_NAMES if name != 'hm'}
             cells = torch.stack([xs[b], ys[b]], dim=-1).long()
-            cam2img = heat.new_tensor(to_4x4(meta['cam2img'])).expand(k, 4, 4)
+            cam2img = cam2img_4x4(meta['cam2img'], k, dtype=heat.dtype, device=heat.device,
+                                  where=f'GAC3DHead ({meta.get("img_path")})')
             inv_trans = torch.linalg.inv(heat.new_tensor(meta['trans_mat']).reshape(3, 3))
             inv_trans = inv_trans.expand(k, 3, 3)
             camera_height = None
