@@ -8,10 +8,16 @@ usable intrinsic matrix (a zero focal length becomes NaN depths much later).
 These subclasses keep upstream's behaviour and outputs and raise
 :class:`~mono3d_plugins.geometry.CameraInputError` naming the info file, the
 sample and the key instead.
+
+``KittiMono3DDataset`` also loads images without objects, which upstream
+``KittiDataset.parse_ann_info`` (1.4.0) crashes on in image-based modes: it
+writes their ``gt_bboxes_labels`` as the 0-d ``np.array(0)``, which
+``_remove_dontcare`` cannot index (``IndexError: too many indices``).
 """
 import os.path as osp
 from typing import List, Optional, Union
 
+import numpy as np
 from mmdet3d.datasets import KittiDataset, NuScenesDataset
 from mmdet3d.registry import DATASETS
 
@@ -73,6 +79,14 @@ class KittiMono3DDataset(KittiDataset):
             check_camera_sample(data_info, self.default_cam_key, where,
                                 need_instances=False, check_image=self.check_images)
         return data_info
+
+    def _remove_dontcare(self, ann_info: dict) -> dict:
+        """Upstream's filter, after making an empty image's 0-d arrays empty 1-d ones."""
+        if len(ann_info['gt_labels_3d']) == 0:
+            ann_info = {key: np.zeros(0, dtype=value.dtype)
+                        if isinstance(value, np.ndarray) and value.ndim == 0 else value
+                        for key, value in ann_info.items()}
+        return super()._remove_dontcare(ann_info)
 
 
 @DATASETS.register_module()

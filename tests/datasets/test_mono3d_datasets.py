@@ -49,6 +49,40 @@ def test_valid_kitti_infos_equal_upstream(kitti_spec):
                                       b['ann_info']['gt_bboxes_3d'].tensor)
 
 
+def test_kitti_image_without_objects_loads_and_trains(kitti_spec):
+    """Upstream KittiDataset raises IndexError on an image without objects (its empty
+    ``gt_bboxes_labels`` is 0-d); ours loads it: skipped in training as upstream does with
+    ``filter_empty_gt`` (the default), empty targets through the SMOKE pipeline without."""
+    def empty_frame(data_list):
+        data_list[1]['instances'] = []
+        data_list[1]['cam_instances']['CAM2'] = []
+    ann_file = _rewrite(kitti_spec['ann_file'], empty_frame)
+    upstream = dict(type='KittiDataset', data_root=kitti_spec['data_root'], ann_file=ann_file,
+                    data_prefix=kitti_spec['data_prefix'], pipeline=[], modality=MODALITY,
+                    load_type='fov_image_based', box_type_3d='Camera',
+                    metainfo=dict(classes=['Pedestrian', 'Cyclist', 'Car']))
+    with pytest.raises(IndexError):
+        DATASETS.build(upstream)
+    pipeline = [
+        dict(type='LoadImageFromFileMono3D'),
+        dict(type='LoadAnnotations3D', with_bbox=True, with_label=True, with_attr_label=False,
+             with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True),
+        dict(type='AffineResize', img_scale=(320, 96), down_ratio=4),
+        dict(type='Pack3DDetInputs', keys=['img', 'gt_bboxes', 'gt_bboxes_labels',
+                                           'gt_bboxes_3d', 'gt_labels_3d', 'centers_2d',
+                                           'depths'])]
+    ours = dict(upstream, type='KittiMono3DDataset', pipeline=pipeline)
+    dataset = DATASETS.build(ours)
+    ann = dataset.get_data_info(1)['ann_info']
+    for key in ('gt_labels_3d', 'gt_bboxes_labels', 'gt_bboxes', 'centers_2d', 'depths'):
+        assert len(ann[key]) == 0, key
+    assert dataset.prepare_data(1) is None
+    dataset = DATASETS.build(dict(ours, filter_empty_gt=False))
+    sample = dataset[1]['data_samples']
+    assert len(sample.gt_instances_3d) == 0 and len(sample.gt_instances) == 0
+    assert len(dataset[0]['data_samples'].gt_instances_3d) > 0  # the other frame unchanged
+
+
 @pytest.mark.parametrize('edit, message', [
     (lambda dl: dl[1]['images']['CAM2'].pop('cam2img'),
      r"sample 1: key images\['CAM2'\]\[cam2img\] is missing"),
