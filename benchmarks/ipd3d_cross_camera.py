@@ -20,6 +20,7 @@ import argparse
 import json
 import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -34,13 +35,22 @@ from synthetic_eval import (
 
 TRAIN_CAMERA = 'nus_front'
 TEST_CAMERAS = ('nus_front', 'nus_rear', 'kitti')
-#: method -> (config, image-level IPD in the test pipeline, train-pipeline AffineResize index)
+#: method -> (config, image-level IPD in the test pipeline, training cameras)
 METHODS = {
-    'baseline (SMOKE)': ('IPD3D/smoke_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py', False, 3),
-    'IPD feature level': ('IPD3D/ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py', False, 3),
+    'baseline (SMOKE)': ('IPD3D/smoke_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py', False,
+                         (TRAIN_CAMERA, )),
+    'IPD feature level': ('IPD3D/ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py', False,
+                          (TRAIN_CAMERA, )),
     'IPD image level': ('IPD3D/smoke-vcam_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py', True,
-                        4),
+                        (TRAIN_CAMERA, )),
+    'baseline (SMOKE), front + rear': (
+        'IPD3D/smoke_res18-ctneck_1xb4-cpu_synthetic-nus-frontrear-mono3d.py', False,
+        (TRAIN_CAMERA, 'nus_rear')),
+    'IPD feature level, front + rear': (
+        'IPD3D/ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-frontrear-mono3d.py', False,
+        (TRAIN_CAMERA, 'nus_rear')),
 }
+TRAIN_CAMERAS = ('nus_front', 'nus_rear')
 
 
 def parse_args(argv=None):
@@ -54,6 +64,11 @@ def parse_args(argv=None):
     parser.add_argument('--scale', type=float, default=0.32,
                         help='network input = scale x camera image size (same for all cameras)')
     parser.add_argument('--score-thr', type=float, default=0.3)
+    parser.add_argument('--jobs', type=int, default=1,
+                        help='trainings run at once (each on max(1, 2 // jobs) threads)')
+    parser.add_argument('--methods', nargs='+', choices=list(METHODS), default=list(METHODS))
+    parser.add_argument('--checkpoint-interval', type=int, default=None,
+                        help='also keep checkpoints every N epochs (to follow the training)')
     return parser.parse_args(argv)
 
 
@@ -66,38 +81,99 @@ def input_size(camera: str, scale: float):
 
 
 def prepare_data(out: Path, args) -> dict:
-    """Train data (one camera) and test data (all test cameras, other scenes)."""
+    """Train data (the front and rear cameras of the same scenes) and test data (all test
+    cameras, other scenes)."""
     from mono3d_plugins import synthetic
     roots = dict(train=out / 'data_train', test=out / 'data_test')
-    if not (roots['train'] / f'{TRAIN_CAMERA}_infos_train.pkl').is_file():
+    if not all((roots['train'] / f'{c}_infos_train.pkl').is_file() for c in TRAIN_CAMERAS):
         synthetic.generate(roots['train'], frames=args.train_frames, val_frames=4,
-                           cameras=(TRAIN_CAMERA, ), seed=args.seed)
+                           cameras=TRAIN_CAMERAS, seed=args.seed)
     if not all((roots['test'] / f'{c}_infos_val.pkl').is_file() for c in TEST_CAMERAS):
         synthetic.generate(roots['test'], frames=1, val_frames=args.test_frames,
                            cameras=TEST_CAMERAS, seed=args.seed + 1000)
     return roots
 
 
-def train(config: Path, work_dir: Path, data_root: Path, affine_index: int, args) -> Path:
-    size = input_size(TRAIN_CAMERA, args.scale)
-    return train_config(config, work_dir, data_root, args.epochs, args.seed, [
-        f'train_dataloader.dataset.pipeline.{affine_index}.img_scale=({size[0]},{size[1]})'])
+def train_resize_keys(cfg) -> list:
+    """Config keys of the ``img_scale`` of the AffineResize of every training dataset."""
+    dataset = cfg.train_dataloader.dataset
+    prefixes, datasets = ((['train_dataloader.dataset'], [dataset]) if 'datasets' not in dataset
+                          else ([f'train_dataloader.dataset.datasets.{i}'
+                                 for i in range(len(dataset.datasets))], dataset.datasets))
+    return [f'{prefix}.pipeline.{i}.img_scale' for prefix, d in zip(prefixes, datasets)
+            for i, t in enumerate(d.pipeline) if t['type'] == 'AffineResize']
 
 
-def predict_camera(model, cfg, data_root: Path, camera: str, image_level: bool, args):
-    """Run the model over one test camera's val set; returns per-sample dicts."""
+def train(config: Path, work_dir: Path, data_root: Path, resize_keys: list, cameras: tuple,
+          args) -> Path:
+    """Train on ``cameras`` for the same number of iterations whatever their count: with
+    ``n`` cameras (n times the images) ``args.epochs // n`` epochs."""
+    size = input_size(TRAIN_CAMERA, args.scale)  # front and rear are both 1600 x 900
+    options = [f'{key}=({size[0]},{size[1]})' for key in resize_keys]
+    if args.checkpoint_interval:
+        options.append(f'default_hooks.checkpoint.interval={args.checkpoint_interval}')
+    return train_config(config, work_dir, data_root, max(1, args.epochs // len(cameras)),
+                        args.seed, options, threads=max(1, 2 // args.jobs))
+
+
+def camera_dataset(cfg, data_root: Path, camera: str, image_level: bool, args):
+    """One test camera's val set, resized to the common pixel scale (IPD: image level)."""
     from mmdet3d.registry import DATASETS
     size = input_size(camera, args.scale)
     pipeline = [dict(type='LoadImageFromFileMono3D'),
                 *([cfg.virtual_camera] if image_level else []),
                 dict(type='AffineResize', img_scale=size, down_ratio=4),
                 dict(type='Pack3DDetInputs', keys=['img'])]
-    dataset = DATASETS.build(dict(
+    return DATASETS.build(dict(
         type='KittiMono3DDataset', data_root=str(data_root), ann_file=f'{camera}_infos_val.pkl',
         data_prefix=dict(img=f'images/{camera}'), pipeline=pipeline, test_mode=True,
         modality=dict(use_lidar=False, use_camera=True), box_type_3d='Camera',
         metainfo=dict(classes=list(cfg.class_names))))
-    return predict_samples(model, dataset)
+
+
+def depth_at_centres(model, dataset) -> np.ndarray:
+    """``(z_gt, z_pred)`` of every fully visible ground-truth object, with ``z_pred`` the
+    depth the head regresses at the object's own heatmap cell (SMOKE's depth channel 0 at the
+    integer feature-map position of the projected 3D centre, decoded by the head's coder).
+
+    This reads the depth regression where training supervised it, whether or not the object
+    is detected, so it measures the intrinsic bias of the depth branch alone. The position
+    is ``trans_mat @ project(cam2img, centre)`` with the ``cam2img`` the head decodes with:
+    the real camera for the baseline, the virtual one set by ``VirtualCameraTransform`` or
+    by the ``IPDNeck`` for IPD (depth is the same in both cameras, Eq. 1).
+    """
+    import torch
+    from mmengine.dataset import pseudo_collate
+    from synthetic_eval import project
+
+    rows = []
+    model.eval()
+    with torch.no_grad():
+        for i in range(len(dataset)):
+            ann = dataset.get_data_info(i)['eval_ann_info']
+            visible = (np.asarray(ann['occluded']) == 0) & (np.asarray(ann['truncated']) == 0)
+            if not visible.any():
+                continue
+            batch = model.data_preprocessor(pseudo_collate([dataset[i]]), training=False)
+            samples = batch['data_samples']
+            if getattr(model, 'with_ipd_neck', False):
+                samples = model.network_samples(samples)
+                feats = model.extract_feat(batch['inputs'], samples)
+            else:
+                feats = model.extract_feat(batch['inputs'])
+            bbox_pred = model.bbox_head(feats)[1][0][0]  # (C, H, W) of the only level
+            meta = samples[0].metainfo
+            centres = ann['gt_bboxes_3d'].gravity_center.numpy()[visible]
+            uv = project(centres, meta['cam2img'])
+            cells = np.concatenate([uv, np.ones((len(uv), 1))], 1) @ np.asarray(
+                meta['trans_mat'], dtype=np.float64).T
+            cells = np.floor(cells[:, :2]).astype(int)
+            height, width = bbox_pred.shape[-2:]
+            inside = ((cells >= 0) & (cells < [width, height])).all(1)
+            offsets = bbox_pred[0, cells[inside, 1], cells[inside, 0]]
+            depth = model.bbox_head.bbox_coder._decode_depth(offsets).numpy()
+            rows += list(zip(centres[inside, 2].tolist(), depth.tolist()))
+    return np.asarray(rows, dtype=np.float64).reshape(-1, 2)
 
 
 def evaluate(config: Path, checkpoint: Path, data_root: Path, image_level: bool, args) -> dict:
@@ -113,12 +189,14 @@ def evaluate(config: Path, checkpoint: Path, data_root: Path, image_level: bool,
     load_checkpoint(model, str(checkpoint), map_location='cpu')
     per_camera = {}
     for camera in TEST_CAMERAS:
-        samples = predict_camera(model, cfg, data_root, camera, image_level, args)
+        dataset = camera_dataset(cfg, data_root, camera, image_level, args)
+        samples = predict_samples(model, dataset)
         zz = depth_matches(samples, args.score_thr)
         group = group_metrics(samples, cfg.class_names)
+        probe = depth_at_centres(model, dataset)
         per_camera[camera] = dict(
             **depth_summary(zz), mAP=group.get('cam/mAP'), mATE=group.get('cam/mATE'),
-            pairs=zz.tolist())
+            pairs=zz.tolist(), probe=depth_summary(probe), probe_pairs=probe.tolist())
     return per_camera
 
 
@@ -148,20 +226,31 @@ def plot(results: dict, path: Path) -> None:
 
 def main(argv=None):
     args = parse_args(argv)
+    from mmengine.config import Config
+
     from mono3d_plugins.cli.mm_tools import package_config
     from mono3d_plugins.synthetic import PRESETS
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     roots = prepare_data(out, args)
-    results, times = {}, {}
-    for method, (relative, image_level, affine_index) in METHODS.items():
-        config = package_config(relative)
-        work_dir = out / Path(relative).stem
+    configs = {method: package_config(METHODS[method][0]) for method in args.methods}
+    # parsed here, not in the threads: mmengine's config parsing is not thread-safe
+    resize = {method: train_resize_keys(Config.fromfile(str(config)))
+              for method, config in configs.items()}
+
+    def run(method):
         t0 = time.perf_counter()
-        checkpoint = train(config, work_dir, roots['train'], affine_index, args)
-        times[method] = time.perf_counter() - t0
-        results[method] = evaluate(config, checkpoint, roots['test'], image_level, args)
+        checkpoint = train(configs[method], out / configs[method].stem, roots['train'],
+                           resize[method], METHODS[method][2], args)
+        return checkpoint, time.perf_counter() - t0
+
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        trained = dict(zip(configs, pool.map(run, configs)))
+    times = {method: t for method, (_, t) in trained.items()}
+    results = {method: evaluate(configs[method], checkpoint, roots['test'], METHODS[method][1],
+                                args)
+               for method, (checkpoint, _) in trained.items()}
     focal = {c: PRESETS[c].fx for c in TEST_CAMERAS}
     lines = [f'# IPD3D cross-camera evidence (synthetic world, seed {args.seed})', '',
              f'Trained on `{TRAIN_CAMERA}` (f = {focal[TRAIN_CAMERA]:.0f} px), '

@@ -28,6 +28,8 @@ ZERO_SHOT = 'ipd3d_hourglass104_8xb4-24e_nus-to-kitti-mono3d'
 CPU_SMOKE = 'smoke_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d'
 CPU_IPD = 'ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d'
 CPU_VCAM = 'smoke-vcam_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d'
+CPU_SMOKE_2CAM = 'smoke_res18-ctneck_1xb4-cpu_synthetic-nus-frontrear-mono3d'
+CPU_IPD_2CAM = 'ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-frontrear-mono3d'
 LADDER = [f'ipd3d_hourglass104-abl{i}-{tag}_8xb4-24e_nus-mono3d'
           for i, tag in enumerate(('smoke', 'pos', 'ipd', 'mg', 'orc'), start=1)]
 NUS_CLASSES = ['car', 'truck', 'trailer', 'bus', 'construction_vehicle', 'bicycle',
@@ -71,7 +73,8 @@ def changed(a, b):
 
 def test_the_expected_configs_are_there():
     stems = {p.stem for p in CONFIGS}
-    assert stems == {MAIN, DLA_NUS, KITTI, ZERO_SHOT, CPU_SMOKE, CPU_IPD, CPU_VCAM, *LADDER}
+    assert stems == {MAIN, DLA_NUS, KITTI, ZERO_SHOT, CPU_SMOKE, CPU_IPD, CPU_VCAM,
+                     CPU_SMOKE_2CAM, CPU_IPD_2CAM, *LADDER}
 
 
 @pytest.mark.parametrize('path', CONFIGS, ids=lambda p: p.stem)
@@ -290,3 +293,19 @@ def test_cpu_synthetic_pair(monkeypatch):
                                                         'nus_rear_infos_val.pkl']
         assert [e.type for e in cfg.test_evaluator] == ['CameraGroupMetric']
         assert os.path.basename(cfg.val_evaluator[0].ann_file) == 'nus_front_infos_val.pkl'
+
+
+def test_cpu_two_camera_pair_trains_on_front_and_rear(monkeypatch):
+    """The two-camera configs are the single-camera pair with the rear camera's training
+    images added (same pipeline, dataset options, model and everything else)."""
+    monkeypatch.setenv('MONO3D_SYNTH_ROOT', '/data/synth/')
+    for one, two in ((CPU_SMOKE, CPU_SMOKE_2CAM), (CPU_IPD, CPU_IPD_2CAM)):
+        single, double = load(one), load(two)
+        front, rear = double.train_dataloader.dataset.datasets
+        assert double.train_dataloader.dataset.type == 'ConcatDataset'
+        assert front == single.train_dataloader.dataset
+        assert changed(front, rear) == {'ann_file', 'data_prefix.img'}
+        assert (rear.ann_file, rear.data_prefix.img) == ('nus_rear_infos_train.pkl',
+                                                         'images/nus_rear')
+        for key in ('model', 'test_dataloader', 'val_dataloader', 'optim_wrapper', 'train_cfg'):
+            assert double[key] == single[key], key

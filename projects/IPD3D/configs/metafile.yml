@@ -203,3 +203,33 @@ Models:
         Metrics: {}
     Weights: null
     # CPU baseline + image-level IPD (VirtualCameraTransform)
+  - Name: smoke_res18-ctneck_1xb4-cpu_synthetic-nus-frontrear-mono3d
+    In Collection: IPD3D
+    Config: configs/IPD3D/smoke_res18-ctneck_1xb4-cpu_synthetic-nus-frontrear-mono3d.py
+    Metadata:
+      Training Data: synthetic nuScenes front + rear cameras
+      Training Resources: 1x CPU (2 cores)
+      Architecture:
+        - ResNet-18
+        - SMOKE
+    Results:
+      - Task: 3D Object Detection
+        Dataset: synthetic
+        Metrics: {}
+    Weights: null
+    # CPU baseline trained on two cameras of different focal lengths
+  - Name: ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-frontrear-mono3d
+    In Collection: IPD3D
+    Config: configs/IPD3D/ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-frontrear-mono3d.py
+    Metadata:
+      Training Data: synthetic nuScenes front + rear cameras
+      Training Resources: 1x CPU (2 cores)
+      Architecture:
+        - ResNet-18
+        - IPD
+    Results:
+      - Task: 3D Object Detection
+        Dataset: synthetic
+        Metrics: {}
+    Weights: null
+    # the two-camera baseline + the feature-level IPDNeck
