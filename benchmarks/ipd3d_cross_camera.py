@@ -1,18 +1,30 @@
 """IPD3D's core claim, measured on the synthetic world: intrinsic bias and its removal.
 
-Train a SMOKE-style baseline and the same model with IPD (feature-level virtual camera,
-Phi = 1000) on images of one camera (``nus_front``, f = 1266 px), same seed, same budget,
-each with mmdet3d's own ``tools/train.py``; then test both on that camera and on unseen ones
-(``nus_rear``, f = 809 px; ``kitti``, f = 721 px). Geometry predicts (IPD3D paper, III.B.1)
-that the baseline's depth on a camera of focal f' is biased by about f_train / f' (objects look
-smaller, so they are placed farther), and that IPD removes most of that bias.
+Train a SMOKE-style baseline and the same model with IPD (Phi = 1000 px, at the feature level
+with ``IPDNeck`` or at the image level with ``VirtualCameraTransform``) on images of one
+camera (``nus_front``, f = 1266 px), same seed, same budget, each with mmdet3d's own
+``tools/train.py``; then test them on that camera and on unseen ones (``nus_rear``,
+f = 809 px; ``kitti``, f = 721 px). Geometry predicts (IPD3D paper, III.B.1) that the
+baseline's depth on a camera of focal f' is biased by about f_train / f' (objects look
+smaller, so they are placed farther), and that IPD removes most of that bias. A second pair,
+the baseline and the feature-level IPD trained on the front AND rear cameras (same number of
+iterations), is the paper's multi-camera setting (Table III): one network, two focal lengths.
 
-Per test camera it reports, for ground-truth objects matched to a prediction in the *image*
-(nearest projected centre within half the 2D box diagonal; image-space matching keeps
-objects whose depth is badly wrong, which 3D matching would drop): the median depth ratio
-z_pred / z_gt, the mean depth error |dz| and the mean abs-rel depth error |dz| / z; and from
-:class:`mono3d_plugins.evaluation.CameraGroupMetric` (nuScenes definitions): mAP and ATE.
-Writes ``results.json``, ``results.md`` and ``depth_error_vs_distance.png`` into ``--out``.
+Per test camera it reports two depth measurements and the detection metrics:
+
+- probe: for every fully visible ground-truth object (not occluded, not truncated), the
+  depth the head regresses at the object's own heatmap cell, where training supervises it
+  (:func:`depth_at_centres`), whether or not the object is detected: the depth branch's bias;
+- matched: ground-truth objects matched to a prediction (score >= ``--score-thr``) in the
+  *image* (nearest projected centre within half the 2D box diagonal; image-space matching
+  keeps objects whose depth is badly wrong, which 3D matching would drop);
+- for both: the median depth ratio z_pred / z_gt, the mean |dz| and the mean abs-rel
+  |dz| / z (the probe's of objects up to ``--probe-max-depth``); and from
+  :class:`mono3d_plugins.evaluation.CameraGroupMetric` (nuScenes definitions): mAP and ATE.
+
+Writes ``results.json``, ``results.md`` and ``depth_error_vs_distance.png`` (probe, signed
+error per 5 m bin) into ``--out``. Trained checkpoints are kept: a second call with the same
+``--out`` only evaluates.
 
     python benchmarks/ipd3d_cross_camera.py --out work_dirs/ipd3d_cross_camera
 """
@@ -64,6 +76,10 @@ def parse_args(argv=None):
     parser.add_argument('--scale', type=float, default=0.32,
                         help='network input = scale x camera image size (same for all cameras)')
     parser.add_argument('--score-thr', type=float, default=0.3)
+    parser.add_argument('--probe-max-depth', type=float, default=34.0,
+                        help='summarise the probe over objects up to this depth (m): the world '
+                             'places objects at 5-60 m, and beyond 60 / 1.76 = 34 m the unseen '
+                             'cameras show objects smaller than any training object')
     parser.add_argument('--jobs', type=int, default=1,
                         help='trainings run at once (each on max(1, 2 // jobs) threads)')
     parser.add_argument('--methods', nargs='+', choices=list(METHODS), default=list(METHODS))
@@ -196,18 +212,20 @@ def evaluate(config: Path, checkpoint: Path, data_root: Path, image_level: bool,
         probe = depth_at_centres(model, dataset)
         per_camera[camera] = dict(
             **depth_summary(zz), mAP=group.get('cam/mAP'), mATE=group.get('cam/mATE'),
-            pairs=zz.tolist(), probe=depth_summary(probe), probe_pairs=probe.tolist())
+            pairs=zz.tolist(), probe=depth_summary(probe[probe[:, 0] <= args.probe_max_depth]),
+            probe_all=depth_summary(probe), probe_pairs=probe.tolist())
     return per_camera
 
 
 def plot(results: dict, path: Path) -> None:
+    """Probe's mean signed depth error per 5 m ground-truth depth bin, one panel per method."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, len(results), figsize=(6 * len(results), 4.5), sharey=True)
+    fig, axes = plt.subplots(1, len(results), figsize=(4.8 * len(results), 4.2), sharey=True)
     for ax, (method, per_camera) in zip(np.atleast_1d(axes), results.items()):
         for camera, res in per_camera.items():
-            zz = np.asarray(res['pairs']).reshape(-1, 2)
+            zz = np.asarray(res['probe_pairs']).reshape(-1, 2)
             if len(zz) == 0:
                 continue
             bins = np.arange(0, 65, 5.0)
@@ -216,12 +234,34 @@ def plot(results: dict, path: Path) -> None:
             errs = [np.mean(zz[idx == i, 1] - zz[idx == i, 0]) for i in np.unique(idx)]
             ax.plot(centers, errs, marker='o', label=f'{camera} (n={len(zz)})')
         ax.axhline(0, color='k', lw=0.5)
-        ax.set_title(f'{method}: trained on {TRAIN_CAMERA}')
+        cameras = ' + '.join(METHODS[method][2])
+        ax.set_title(f'{method}\n(trained on {cameras})', fontsize=10)
         ax.set_xlabel('ground-truth depth (m)')
-        ax.legend()
+        ax.legend(fontsize=8)
     np.atleast_1d(axes)[0].set_ylabel('mean signed depth error z_pred - z_gt (m)')
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
+
+
+def table(results: dict, focal: dict) -> list:
+    """Markdown rows: per method and test camera, probe and matched depth, mAP, ATE."""
+    def depth_cells(r):
+        return (f'{r["matched"]} | {fmt(r["depth_ratio_median"])} | '
+                f'{fmt(r["mean_depth_err"], ".2f")} | {fmt(r["mean_abs_rel"])}')
+
+    lines = ['| method | trained on | camera | f (px) | f_train/f | probe n | probe median '
+             'z_pred/z_gt | probe mean abs err (m) | probe abs-rel | matched n | matched '
+             'median z_pred/z_gt | matched mean abs err (m) | matched abs-rel | mAP | mATE (m) |',
+             '|---|---|---|---|---|' + '---|' * 10]
+    for method, per_camera in results.items():
+        cameras = METHODS[method][2]
+        for camera, r in per_camera.items():
+            ratio = ('seen' if camera in cameras and len(cameras) > 1
+                     else f'{focal[cameras[0]] / focal[camera]:.2f}')
+            lines.append(f'| {method} | {" + ".join(cameras)} | {camera} | {focal[camera]:.0f} '
+                         f'| {ratio} | {depth_cells(r["probe"])} | {depth_cells(r)} '
+                         f'| {fmt(r["mAP"])} | {fmt(r["mATE"])} |')
+    return lines
 
 
 def main(argv=None):
@@ -253,20 +293,12 @@ def main(argv=None):
                for method, (checkpoint, _) in trained.items()}
     focal = {c: PRESETS[c].fx for c in TEST_CAMERAS}
     lines = [f'# IPD3D cross-camera evidence (synthetic world, seed {args.seed})', '',
-             f'Trained on `{TRAIN_CAMERA}` (f = {focal[TRAIN_CAMERA]:.0f} px), '
-             f'{args.train_frames} frames, {args.epochs} epochs, input scale {args.scale}; '
-             f'tested on {args.test_frames} other frames per camera. Geometry predicts a '
-             'baseline depth ratio of about f_train / f_test.', '',
-             '| method | camera | f (px) | f_train/f | matched | median z_pred/z_gt | '
-             'mean abs depth err (m) | mean abs-rel | mAP | mATE (m) |',
-             '|---|---|---|---|---|---|---|---|---|---|']
-
-    for method, per_camera in results.items():
-        for camera, r in per_camera.items():
-            lines.append(f'| {method} | {camera} | {focal[camera]:.0f} | '
-                         f'{focal[TRAIN_CAMERA] / focal[camera]:.2f} | {r["matched"]} | '
-                         f'{fmt(r["depth_ratio_median"])} | {fmt(r["mean_depth_err"], ".2f")} | '
-                         f'{fmt(r["mean_abs_rel"])} | {fmt(r["mAP"])} | {fmt(r["mATE"])} |')
+             f'{args.train_frames} training scenes, {args.epochs} epochs on one camera (two '
+             f'cameras: {args.epochs // 2} epochs, the same iterations), input scale '
+             f'{args.scale}; tested on {args.test_frames} other scenes per camera. Geometry '
+             'predicts a baseline depth ratio of about f_train / f_test. Probe: objects up to '
+             f'{args.probe_max_depth:g} m.', '',
+             *table(results, focal)]
     lines += ['', 'Training wall time: ' +
               ', '.join(f'{m} {t / 60:.1f} min' for m, t in times.items()),
               f'Total wall time: {(time.perf_counter() - start) / 60:.1f} min']
