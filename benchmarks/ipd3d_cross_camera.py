@@ -69,11 +69,12 @@ def parse_args(argv=None):
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--out', type=Path, default=Path('work_dirs/ipd3d_cross_camera'))
-    parser.add_argument('--train-frames', type=int, default=240)
-    parser.add_argument('--test-frames', type=int, default=40)
-    parser.add_argument('--epochs', type=int, default=8)
+    parser.add_argument('--train-frames', type=int, default=600)
+    parser.add_argument('--test-frames', type=int, default=60)
+    parser.add_argument('--epochs', type=int, default=6,
+                        help='epochs of the one-camera trainings (two cameras: half)')
     parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--scale', type=float, default=0.32,
+    parser.add_argument('--scale', type=float, default=0.2,
                         help='network input = scale x camera image size (same for all cameras)')
     parser.add_argument('--score-thr', type=float, default=0.3)
     parser.add_argument('--probe-max-depth', type=float, default=34.0,
@@ -222,8 +223,13 @@ def plot(results: dict, path: Path) -> None:
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, len(results), figsize=(4.8 * len(results), 4.2), sharey=True)
-    for ax, (method, per_camera) in zip(np.atleast_1d(axes), results.items()):
+    cols = min(3, len(results))
+    rows = -(-len(results) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 4.2 * rows), sharey=True,
+                             squeeze=False)
+    for ax in axes.flat[len(results):]:
+        ax.set_visible(False)
+    for ax, (method, per_camera) in zip(axes.flat, results.items()):
         for camera, res in per_camera.items():
             zz = np.asarray(res['probe_pairs']).reshape(-1, 2)
             if len(zz) == 0:
@@ -238,7 +244,8 @@ def plot(results: dict, path: Path) -> None:
         ax.set_title(f'{method}\n(trained on {cameras})', fontsize=10)
         ax.set_xlabel('ground-truth depth (m)')
         ax.legend(fontsize=8)
-    np.atleast_1d(axes)[0].set_ylabel('mean signed depth error z_pred - z_gt (m)')
+    for ax in axes[:, 0]:
+        ax.set_ylabel('mean signed depth error z_pred - z_gt (m)')
     fig.tight_layout()
     fig.savefig(path, dpi=100)
 
