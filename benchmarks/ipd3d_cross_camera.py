@@ -46,6 +46,8 @@ from synthetic_eval import (
 )
 
 TRAIN_CAMERA = 'nus_front'
+#: cameras of the training scenes: the one-camera methods use the first, the others both
+TRAIN_CAMERAS = (TRAIN_CAMERA, 'nus_rear')
 TEST_CAMERAS = ('nus_front', 'nus_rear', 'kitti')
 #: method -> (config, image-level IPD in the test pipeline, training cameras)
 METHODS = {
@@ -57,12 +59,11 @@ METHODS = {
                         (TRAIN_CAMERA, )),
     'baseline (SMOKE), front + rear': (
         'IPD3D/smoke_res18-ctneck_1xb4-cpu_synthetic-nus-frontrear-mono3d.py', False,
-        (TRAIN_CAMERA, 'nus_rear')),
+        TRAIN_CAMERAS),
     'IPD feature level, front + rear': (
         'IPD3D/ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-frontrear-mono3d.py', False,
-        (TRAIN_CAMERA, 'nus_rear')),
+        TRAIN_CAMERAS),
 }
-TRAIN_CAMERAS = ('nus_front', 'nus_rear')
 
 
 def parse_args(argv=None):
