@@ -54,9 +54,10 @@ from . import (  # noqa: E402,F401
     geometry,
     ipd3d,
     ops,
+    prt,
     registry,
     synthetic,
 )
 
 __all__ = ['__version__', 'check_mm_stack', 'compat', 'datasets', 'evaluation',
-           'gac3d', 'geometry', 'ipd3d', 'ops', 'registry', 'synthetic']
+           'gac3d', 'geometry', 'ipd3d', 'ops', 'prt', 'registry', 'synthetic']
