@@ -13,6 +13,9 @@ Equations (per track; the same as ``filterpy.kalman.KalmanFilter``, which the te
 - update with measurement ``z`` (M,): ``y = z - H x``, ``S = H P H^T + R``,
   ``K = P H^T S^-1``, ``x <- x + K y`` and the Joseph form
   ``P <- (I - K H) P (I - K H)^T + K R K^T``;
+- a diagonal ``S`` (SORT's model, whose coordinates never couple, keeps its off-diagonal
+  entries exactly 0) is inverted entry by entry, which is what LAPACK returns for it too: the
+  LAPACK call alone can cost more than the rest of a frame on a busy multi-threaded BLAS;
 - a new track starts at ``x = [z, 0]`` (unobserved entries zero) with ``P = P0``;
 - a rigid change of coordinates ``x <- A x + b`` (ego-motion compensation) maps the covariance
   to ``A P A^T``.
@@ -69,7 +72,11 @@ class BatchedKalmanFilter:
         residual = z - x[:, :self.dim_z]
         PHt = P[:, :, :self.dim_z]                                  # P H^T, (K, D, M)
         S = PHt[:, :self.dim_z, :] + self.R                         # H P H^T + R
-        gain = PHt @ np.linalg.inv(S)                               # K, (K, D, M)
+        diagonal = np.einsum('kii->ki', S)
+        if np.count_nonzero(S) == np.count_nonzero(diagonal):      # S diagonal: 1 / S_ii
+            gain = PHt / diagonal[:, None, :]                       # K, (K, D, M)
+        else:
+            gain = PHt @ np.linalg.inv(S)
         self.x[rows] = x + (gain @ residual[:, :, None])[:, :, 0]
         I_KH = np.broadcast_to(self._eye, P.shape).copy()
         I_KH[:, :, :self.dim_z] -= gain                             # I - K H

@@ -62,19 +62,25 @@ def boxes_to_measurements(bboxes: np.ndarray) -> np.ndarray:
     """``[x1, y1, x2, y2]`` (N, >=4) -> ``[u, v, s, r]`` (N, 4): centre, area, aspect w / h."""
     w = bboxes[:, 2] - bboxes[:, 0]
     h = bboxes[:, 3] - bboxes[:, 1]
-    return np.stack([bboxes[:, 0] + w / 2., bboxes[:, 1] + h / 2., w * h, w / h], axis=1)
+    z = np.empty((len(bboxes), 4))
+    z[:, 0], z[:, 1] = bboxes[:, 0] + w / 2., bboxes[:, 1] + h / 2.
+    z[:, 2], z[:, 3] = w * h, w / h
+    return z
 
 
 def states_to_boxes(states: np.ndarray) -> np.ndarray:
     """States ``[u, v, s, r, ...]`` (N, >=4) -> boxes ``[x1, y1, x2, y2]`` (N, 4).
 
-    ``w = sqrt(s r)``, ``h = s / w``; a negative ``s r`` gives NaN (the caller drops it).
+    ``w = sqrt(s r)``, ``h = s / w``; a negative ``s r`` or a zero ``w`` gives NaN (the
+    caller drops such tracks).
     """
-    with np.errstate(invalid='ignore', divide='ignore'):
-        w = np.sqrt(states[:, 2] * states[:, 3])
-        h = states[:, 2] / w
-    u, v = states[:, 0], states[:, 1]
-    return np.stack([u - w / 2., v - h / 2., u + w / 2., v + h / 2.], axis=1)
+    area_ratio = states[:, 2] * states[:, 3]
+    w = np.sqrt(np.where(area_ratio >= 0, area_ratio, np.nan))
+    h = np.divide(states[:, 2], w, out=np.full(len(w), np.nan), where=w > 0)
+    boxes = np.empty((len(states), 4))
+    boxes[:, 0], boxes[:, 2] = states[:, 0] - w / 2., states[:, 0] + w / 2.
+    boxes[:, 1], boxes[:, 3] = states[:, 1] - h / 2., states[:, 1] + h / 2.
+    return boxes
 
 
 def iou_2d(boxes_a: np.ndarray, boxes_b: np.ndarray) -> np.ndarray:
@@ -87,9 +93,7 @@ def iou_2d(boxes_a: np.ndarray, boxes_b: np.ndarray) -> np.ndarray:
              * np.maximum(0., np.minimum(a[..., 3], b[..., 3]) - np.maximum(a[..., 1], b[..., 1])))
     union = ((a[..., 2] - a[..., 0]) * (a[..., 3] - a[..., 1])
              + (b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1]) - inter)
-    with np.errstate(invalid='ignore', divide='ignore'):
-        iou = inter / union
-    return np.where(union > 0, iou, 0.)
+    return np.divide(inter, union, out=np.zeros_like(inter), where=union > 0)
 
 
 @dataclass
@@ -199,8 +203,9 @@ class Sort2DTracker:
         else:
             pairs = np.stack(linear_sum_assignment(-iou), axis=1)
         accepted = iou[pairs[:, 0], pairs[:, 1]] >= self.iou_threshold
-        unassigned = np.setdiff1d(np.arange(len(dets)), pairs[:, 0], assume_unique=True)
-        return pairs[accepted], np.concatenate([unassigned, pairs[~accepted, 0]])
+        unassigned = np.ones(len(dets), dtype=bool)
+        unassigned[pairs[:, 0]] = False
+        return pairs[accepted], np.concatenate([np.flatnonzero(unassigned), pairs[~accepted, 0]])
 
     def _associate_gt(self, gt_ids: np.ndarray):
         if len(np.unique(gt_ids)) != len(gt_ids):
@@ -247,11 +252,12 @@ class Sort2DTracker:
         self.kf.update(matches[:, 1], boxes_to_measurements(dets[matches[:, 0]]))
         self.hit_streak[matches[:, 1]] += 1
         self.time_since_update[matches[:, 1]] = 0
-        self.kf.append(boxes_to_measurements(dets[unmatched]))
-        self.ids = np.concatenate([self.ids, new_ids])
-        self.hit_streak = np.concatenate([self.hit_streak, np.zeros(len(unmatched), np.int64)])
-        self.time_since_update = np.concatenate(
-            [self.time_since_update, np.zeros(len(unmatched), np.int64)])
+        if len(unmatched):
+            self.kf.append(boxes_to_measurements(dets[unmatched]))
+            self.ids = np.concatenate([self.ids, new_ids])
+            zeros = np.zeros(len(unmatched), np.int64)
+            self.hit_streak = np.concatenate([self.hit_streak, zeros])
+            self.time_since_update = np.concatenate([self.time_since_update, zeros])
 
         shown = (self.time_since_update == 0) & (
             (self.hit_streak >= self.min_hits) | (self.frame_count <= self.min_hits))
