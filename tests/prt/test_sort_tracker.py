@@ -129,3 +129,10 @@ def test_matches_reference_sort_on_mot15(sequence):
     printed = np.array([[float(f'{v:.2f}') for v in row] for row in ours[:, 2:]])
     np.testing.assert_allclose(printed, reference[:, 2:], rtol=0, atol=1e-9)
     np.testing.assert_allclose(ours[:, 2:], reference[:, 2:], rtol=0, atol=0.005 + 1e-9)
+
+
+def test_anchor_folder_from_the_environment(monkeypatch, tmp_path):
+    monkeypatch.setenv('MONO3D_MOT15_SORT', str(tmp_path))
+    assert find_mot15_sort() == tmp_path
+    monkeypatch.setenv('MONO3D_MOT15_SORT', str(tmp_path / 'absent'))
+    assert find_mot15_sort() is None   # the anchor test then skips with its reason
