@@ -119,8 +119,8 @@ def test_matches_reference_sort_on_mot15(sequence):
     with two decimals, so ours must print to the same text (|diff| <= 0.005 px)."""
     root = find_mot15_sort()
     if root is None:
-        pytest.skip('MOT15 anchor absent: ../shared/mot15_sort not found and '
-                    'MONO3D_MOT15_SORT not set')
+        pytest.skip('MOT15 anchor absent: neither $MONO3D_MOT15_SORT nor '
+                    '../shared/mot15_sort is a folder')
     det = load_mot_rows(root / sequence / 'det.txt')
     reference = renumber_ids(load_mot_rows(root / sequence / 'reference_tracks.txt')[:, :6])
     ours = renumber_ids(track_mot_detections(Sort2DTracker(), det))
