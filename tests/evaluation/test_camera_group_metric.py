@@ -15,11 +15,9 @@ from mmengine.evaluator import Evaluator
 from mmengine.structures import InstanceData
 
 from mono3d_plugins.datasets import write_nuscenes_mono3d_infos
-from mono3d_plugins.evaluation.camera_group_metric import (
-    CameraGroupMetric,
-    accumulate_class,
-    camera_from_path,
-)
+from mono3d_plugins.evaluation import CameraGroupMetric
+from mono3d_plugins.evaluation.camera_group_metric import camera_from_path
+from mono3d_plugins.evaluation.nuscenes_matching import accumulate_class
 from mono3d_plugins.synthetic import PRESETS, dataset_cfg, generate
 
 CLASSES = ('car', 'pedestrian', 'barrier', 'traffic_cone')
