@@ -175,8 +175,7 @@ def depth_at_centres(model, dataset) -> np.ndarray:
             batch = model.data_preprocessor(pseudo_collate([dataset[i]]), training=False)
             samples = batch['data_samples']
             if getattr(model, 'with_ipd_neck', False):
-                samples = model.network_samples(samples)
-                feats = model.extract_feat(batch['inputs'], samples)
+                feats, samples = model.head_inputs(batch['inputs'], samples)
             else:
                 feats = model.extract_feat(batch['inputs'])
             bbox_pred = model.bbox_head(feats)[1][0][0]  # (C, H, W) of the only level

@@ -248,3 +248,38 @@ def warp_instances_2d(affine: Array, img_shape: Sequence[int], bboxes: Optional[
 
 
 __all__ = ['apply_affine', 'virtual_camera', 'warp_instances_2d']
+
+
+def input_frame(trans_mat: Optional[Array], input_shape: Sequence[int],
+                feat_size: Sequence[int]) -> np.ndarray:
+    """``T_in``: the ``cam2img`` frame -> network-input pixels, ``T_in = D_0^-1 T_0``.
+
+    In SMOKE-style pipelines ``cam2img`` stays in original-image pixels and
+    ``AffineResize`` stores ``trans_mat = T_0``, the affine original image ->
+    level-0 feature map; ``D_0 = diag(W_0 / W_in, H_0 / H_in, 1)`` is the
+    network input -> level-0 map scaling (exact in the pixel convention of this
+    module). IPD3D moves 2D quantities of the network input (ground-truth boxes
+    and centres, predicted 2D boxes) with ``A_in = T_in A T_in^-1``.
+
+    Args:
+        trans_mat: ``T_0`` of shape (3, 3), a per-level ``(L, 3, 3)`` stack (its
+            first level is used) or None (``cam2img`` already in input pixels, as
+            after ``Resize3D``).
+        input_shape: ``(H_in, W_in, ...)`` of the network input
+            (``batch_input_shape`` or ``pad_shape``).
+        feat_size: ``(H_0, W_0)`` of the level-0 feature map.
+
+    Returns:
+        np.ndarray: float64 (3, 3) ``T_in``; the identity without ``trans_mat``.
+    """
+    if trans_mat is None:
+        return np.eye(3)
+    trans_mat = np.asarray(trans_mat, dtype=np.float64)
+    if trans_mat.ndim == 3:
+        trans_mat = trans_mat[0]
+    in_h, in_w = input_shape[:2]
+    feat_h, feat_w = feat_size
+    return np.diag([in_w / feat_w, in_h / feat_h, 1.0]) @ trans_mat
+
+
+__all__ += ['input_frame']

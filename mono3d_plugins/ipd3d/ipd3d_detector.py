@@ -7,11 +7,13 @@ Data flow (shapes for a batch of ``B`` images ``(B, 3, H_in, W_in)``)::
 
 ``ipd_neck`` (normally :class:`~mono3d_plugins.ipd3d.IPDNeck`) resamples every
 feature level into each sample's virtual camera of focal length ``Phi``
-(Eq. 3, ``s = Phi / f``) and rewrites the sample's metainfo (``cam2img = A K``,
-``ori_cam2img = K``, ``ipd_affine = A``) and 2D ground truth (``centers_2d``,
-``gt_instances.bboxes``, moved by the input-frame affine ``A_in``). Any head
-that reads ``cam2img`` / ``trans_mat`` from the metainfo (upstream
-``SMOKEMono3DHead``, :class:`~mono3d_plugins.ipd3d.IPD3DHead`) then trains and
+(Eq. 3, ``s = Phi / f``) and returns, with the features, new data samples in
+that camera (:class:`~mono3d_plugins.ipd3d.ipd_neck.IPDNeckOutput`): metainfo
+``cam2img = A K``, ``ori_cam2img = K``, ``ipd_affine = A`` and 2D ground truth
+(``centers_2d``, ``gt_instances.bboxes``) moved by the input-frame affine
+``A_in``. The detector hands both to the head (:meth:`IPD3D.head_inputs`), so
+any head that reads ``cam2img`` / ``trans_mat`` from the metainfo (upstream
+``SMOKEMono3DHead``, :class:`~mono3d_plugins.ipd3d.IPD3DHead`) trains and
 decodes in the virtual camera unchanged. ``ipd_neck=None`` is upstream
 ``SMOKEMono3D``: same modules, parameter names, losses and predictions.
 
@@ -23,25 +25,19 @@ returns the same ``P`` the real camera sees. 3D boxes are therefore returned
 as decoded. Only image-plane quantities differ: 2D boxes a head predicts
 (``pred_instances.bboxes``, network-input pixels, the frame of
 ``gt_instances.bboxes``) are mapped back with ``A_in^-1``, where
-``A_in = T_in A T_in^-1`` and ``T_in`` maps the ``cam2img`` frame to the network
-input (``T_in = D_0^-1 trans_mat`` with ``D_0 = diag(W_0 / W_in, H_0 / H_in, 1)``
-for the level-0 map of size ``(H_0, W_0)``; the identity without ``trans_mat``,
-where ``cam2img`` is already in input pixels). ``A`` is the sample's whole
-``ipd_affine``, so an image-level IPD (:class:`VirtualCameraTransform` in the
-pipeline) is undone the same way.
+``A_in = T_in A T_in^-1`` and ``T_in``
+(:func:`~mono3d_plugins.geometry.virtual_camera.input_frame`) maps the
+``cam2img`` frame to the network input (``T_in = D_0^-1 trans_mat`` with
+``D_0 = diag(W_0 / W_in, H_0 / H_in, 1)`` for the level-0 map of size
+``(H_0, W_0)``; the identity without ``trans_mat``, where ``cam2img`` is already
+in input pixels). ``A`` is the sample's whole ``ipd_affine``, so an image-level
+IPD (:class:`VirtualCameraTransform` in the pipeline) is undone the same way.
 
-Metainfo. ``loss``, ``predict`` and ``_forward`` run the network on private
-copies of the data samples (metainfo and ground truth copied), so the neck's
-in-place changes never reach the caller and every mode sees the samples as the
-pipeline packed them. ``predict`` then writes to each returned sample that
-went through IPD: ``cam2img = ori_cam2img`` (the original camera again),
-``ipd_affine`` (the virtual camera used, for reference) and
-``ipd_pipeline_meta``, the pipeline's own ``cam2img`` / ``ori_cam2img`` /
-``ipd_affine`` (None where absent). The next call on the same samples starts
-from ``ipd_pipeline_meta``, so predicting twice gives the same result and
-never applies ``A`` twice (the neck alone could not tell: it treats a
-``cam2img`` of focal ``Phi`` as already virtual and would leave freshly
-computed real-camera features unwarped).
+Metainfo. Neither the neck nor the detector changes the data samples it is
+given, other than ``predict`` adding the predictions (mmdet3d's
+``add_pred_to_datasample``): every mode sees the samples as the pipeline packed
+them, and predicting twice gives the same result. A sample's real camera is
+its ``cam2img``, or its ``ori_cam2img`` where the pipeline applied IPD.
 
 Test-time options read from ``test_cfg`` (all off by default; the head gets
 the same ``test_cfg`` and ignores them):
@@ -68,36 +64,9 @@ from mmdet3d.utils import ConfigType, OptConfigType, OptMultiConfig
 from mmengine.structures import InstanceData
 from torch import Tensor
 
-from mono3d_plugins.geometry.virtual_camera import apply_affine
+from mono3d_plugins.geometry.virtual_camera import apply_affine, input_frame
 
-#: metainfo keys the IPD modules write (and ``predict`` restores).
-IPD_METAINFO = ('cam2img', 'ori_cam2img', 'ipd_affine')
-#: metainfo key holding :data:`IPD_METAINFO` as the data pipeline packed them.
-PIPELINE_META = 'ipd_pipeline_meta'
-
-
-def input_frame(metainfo: dict, feat_size: Tuple[int, int]) -> np.ndarray:
-    """``T_in`` (3, 3): the ``cam2img`` frame -> network-input pixels.
-
-    Args:
-        metainfo (dict): a sample's metainfo with ``batch_input_shape`` (or
-            ``pad_shape``) and, in SMOKE pipelines, ``trans_mat`` (original
-            image -> level-0 feature map; (3, 3) or a per-level list).
-        feat_size (tuple[int]): ``(H_0, W_0)`` of the level-0 feature map.
-
-    Returns:
-        np.ndarray: ``D_0^-1 trans_mat``, or the identity without ``trans_mat``
-        (``cam2img`` then is in input pixels, as after ``Resize3D``).
-    """
-    trans_mat = metainfo.get('trans_mat')
-    if trans_mat is None:
-        return np.eye(3)
-    trans_mat = np.asarray(trans_mat, dtype=np.float64)
-    if trans_mat.ndim == 3:
-        trans_mat = trans_mat[0]
-    in_h, in_w = metainfo.get('batch_input_shape', metainfo.get('pad_shape'))[:2]
-    feat_h, feat_w = feat_size
-    return np.diag([in_w / feat_w, in_h / feat_h, 1.0]) @ trans_mat
+from .ipd_neck import IPDNeckOutput, network_input_shape, sample_label
 
 
 @MODELS.register_module()
@@ -105,7 +74,7 @@ class IPD3D(SingleStageMono3DDetector):
     """Monocular 3D detector with an optional IPD neck before the head (IPD3D, Fig. 2).
 
     See the module docstring for the data flow, why decoded 3D boxes are in the
-    real camera frame, what ``predict`` writes to the metainfo and the
+    real camera frame, why the samples' metainfo stays as packed and the
     ``test_cfg`` options ``label_mapping`` / ``pred_box_dim``.
 
     Args:
@@ -115,7 +84,9 @@ class IPD3D(SingleStageMono3DDetector):
             (``DLANeck``, ``mmdet.CTResNetNeck``, ...).
         ipd_neck (dict, optional): the IPD module, e.g.
             ``dict(type='IPDNeck', virtual_focal=1000.0)``; called as
-            ``ipd_neck(feats, batch_data_samples)``. None: upstream SMOKE.
+            ``ipd_neck(feats, batch_data_samples)`` and returning the virtual
+            ``(feats, batch_data_samples)`` (:class:`IPDNeckOutput`), which go to
+            the head. None: upstream SMOKE.
         bbox_head (dict): head config; it reads ``cam2img`` / ``trans_mat`` from
             the samples' metainfo (``SMOKEMono3DHead``, ``IPD3DHead``).
         train_cfg (dict, optional): passed to the head.
@@ -165,85 +136,65 @@ class IPD3D(SingleStageMono3DDetector):
                 f'-1 drops) for each of the head\'s {num_classes} classes, got {mapping}')
         return mapping
 
-    # ------------------------------------------------------------------ samples
-    @staticmethod
-    def network_samples(batch_data_samples: List[Det3DDataSample]) -> List[Det3DDataSample]:
-        """Private copies of the samples, in the state the data pipeline packed them.
-
-        Metainfo and ground truth (``gt_instances_3d``, ``gt_instances``) are
-        copied, so the IPD neck can change them in place; a sample returned by
-        :meth:`predict` is rewound from its ``ipd_pipeline_meta``.
-        """
-        copies = []
-        for sample in batch_data_samples:
-            private = sample.clone()
-            for key in ('gt_instances_3d', 'gt_instances'):
-                if key in private:
-                    setattr(private, key, getattr(private, key).clone())
-            saved = private.metainfo.get(PIPELINE_META)
-            if saved is not None:
-                delattr(private, PIPELINE_META)
-                for key, value in saved.items():
-                    if value is not None:
-                        private.set_metainfo({key: value})
-                    elif key in private:
-                        delattr(private, key)
-            copies.append(private)
-        return copies
-
-    def extract_feat(self, batch_inputs_dict: dict,
-                     batch_data_samples: Optional[List[Det3DDataSample]] = None
-                     ) -> Tuple[Tensor, ...]:
-        """Backbone, neck and (with ``ipd_neck``) IPD.
+    # ----------------------------------------------------------------- features
+    def head_inputs(self, batch_inputs_dict: dict,
+                    batch_data_samples: Optional[List[Det3DDataSample]] = None
+                    ) -> IPDNeckOutput:
+        """Backbone, neck and (with ``ipd_neck``) IPD: the features and samples the head gets.
 
         Args:
             batch_inputs_dict (dict): ``imgs`` of shape (B, 3, H_in, W_in).
             batch_data_samples (list[Det3DDataSample], optional): the batch's
-                samples; needed with ``ipd_neck``, which updates them in place
-                (pass :meth:`network_samples` to keep the originals).
+                samples (not changed); needed with ``ipd_neck``.
 
         Returns:
-            tuple[Tensor]: feature levels (B, C_l, H_l, W_l), in each sample's
-            virtual camera with ``ipd_neck``.
+            IPDNeckOutput: feature levels (B, C_l, H_l, W_l) and samples; with
+            ``ipd_neck`` both in each sample's virtual camera, else the features
+            of backbone and neck and ``batch_data_samples`` as given.
         """
         feats = super().extract_feat(batch_inputs_dict)
         if not self.with_ipd_neck:
-            return feats
+            return IPDNeckOutput(feats, batch_data_samples)
         if batch_data_samples is None:
             raise ValueError('IPD3D with an ipd_neck needs the batch data samples (cam2img, '
                              'trans_mat of every image) to compute the features')
         return self.ipd_neck(feats, batch_data_samples)
 
+    def extract_feat(self, batch_inputs_dict: dict,
+                     batch_data_samples: Optional[List[Det3DDataSample]] = None
+                     ) -> Tuple[Tensor, ...]:
+        """The features of :meth:`head_inputs` (virtual camera with ``ipd_neck``)."""
+        return self.head_inputs(batch_inputs_dict, batch_data_samples).feats
+
     # -------------------------------------------------------------------- modes
     def loss(self, batch_inputs_dict: dict, batch_data_samples: List[Det3DDataSample]) -> dict:
-        """Head losses on the (virtual-camera) features; the samples stay unchanged."""
-        samples = self.network_samples(batch_data_samples)
-        return self.bbox_head.loss(self.extract_feat(batch_inputs_dict, samples), samples)
+        """Head losses on the (virtual-camera) features and samples."""
+        return self.bbox_head.loss(*self.head_inputs(batch_inputs_dict, batch_data_samples))
 
     def predict(self, batch_inputs_dict: dict, batch_data_samples: List[Det3DDataSample],
                 rescale: bool = True) -> List[Det3DDataSample]:
-        """Detections in each sample's original camera (module docstring).
+        """Detections in each sample's real camera (module docstring).
 
         Returns:
             list[Det3DDataSample]: the input samples with ``pred_instances_3d``
             (``bboxes_3d``, ``scores_3d``, ``labels_3d``) and ``pred_instances``
-            (the head's 2D results, if any, in real network-input pixels), and,
-            where IPD was applied, the original ``cam2img`` in the metainfo.
+            (the head's 2D results, if any, in real network-input pixels); their
+            metainfo is unchanged.
         """
-        samples = self.network_samples(batch_data_samples)
-        feats = self.extract_feat(batch_inputs_dict, samples)
+        feats, samples = self.head_inputs(batch_inputs_dict, batch_data_samples)
         results = self.bbox_head.predict(feats, samples, rescale=rescale)
         results_3d, results_2d = results if isinstance(results, tuple) else (results, None)
-        feat_size = tuple(feats[0].shape[-2:])
-        for i, (sample, private) in enumerate(zip(batch_data_samples, samples)):
-            affine = private.metainfo.get('ipd_affine')
-            if affine is None:
-                continue
-            if results_2d is not None and 'bboxes' in results_2d[i]:
-                results_2d[i].bboxes = self._to_real_pixels(
-                    results_2d[i].bboxes, np.asarray(affine, dtype=np.float64),
-                    input_frame(private.metainfo, feat_size))
-            self._restore_metainfo(sample, private.metainfo)
+        if results_2d is not None:
+            feat_size = tuple(feats[0].shape[-2:])
+            for i, (sample, result) in enumerate(zip(samples, results_2d)):
+                meta = sample.metainfo
+                if meta.get('ipd_affine') is None or 'bboxes' not in result:
+                    continue
+                to_input = input_frame(meta.get('trans_mat'),
+                                       network_input_shape(meta, sample_label(i, meta)),
+                                       feat_size)
+                result.bboxes = self._to_real_pixels(
+                    result.bboxes, np.asarray(meta['ipd_affine'], dtype=np.float64), to_input)
         results_3d = [self._evaluation_labels(r, 'labels_3d') for r in results_3d]
         for r in results_3d:
             self._pad_boxes(r)
@@ -254,8 +205,7 @@ class IPD3D(SingleStageMono3DDetector):
     def _forward(self, batch_inputs_dict: dict,
                  data_samples: Optional[List[Det3DDataSample]] = None) -> Tuple[List[Tensor]]:
         """Raw head outputs (``tensor`` mode); with ``ipd_neck`` the samples are required."""
-        samples = None if data_samples is None else self.network_samples(data_samples)
-        return self.bbox_head.forward(self.extract_feat(batch_inputs_dict, samples))
+        return self.bbox_head.forward(self.extract_feat(batch_inputs_dict, data_samples))
 
     # ---------------------------------------------------------- post-processing
     @staticmethod
@@ -266,16 +216,6 @@ class IPD3D(SingleStageMono3DDetector):
         moved = apply_affine(torch.as_tensor(inverse, dtype=bboxes.dtype,
                                              device=bboxes.device), corners)
         return torch.cat([moved.min(1).values, moved.max(1).values], dim=1)
-
-    @staticmethod
-    def _restore_metainfo(sample: Det3DDataSample, virtual: dict) -> None:
-        """Original ``cam2img`` back, ``ipd_affine`` kept, the pipeline's values recorded."""
-        if PIPELINE_META not in sample.metainfo:
-            sample.set_metainfo({PIPELINE_META: {key: sample.metainfo.get(key)
-                                                 for key in IPD_METAINFO}})
-        sample.set_metainfo(dict(cam2img=virtual['ori_cam2img'],
-                                 ori_cam2img=virtual['ori_cam2img'],
-                                 ipd_affine=virtual['ipd_affine']))
 
     def _evaluation_labels(self, instances: InstanceData, key: str) -> InstanceData:
         """Apply ``test_cfg.label_mapping`` to ``instances[key]``; drop labels mapped to -1."""
@@ -298,4 +238,4 @@ class IPD3D(SingleStageMono3DDetector):
                                           with_yaw=boxes.with_yaw)
 
 
-__all__ = ['IPD3D', 'IPD_METAINFO', 'PIPELINE_META', 'input_frame']
+__all__ = ['IPD3D']

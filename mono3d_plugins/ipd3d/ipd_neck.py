@@ -43,23 +43,27 @@ pixel ``i`` covers ``[i, i+1)``, feature maps included):
   which must equal ``T_0 A K``). This is also what
   :class:`~mono3d_plugins.ipd3d.VirtualCameraTransform` followed by
   ``AffineResize`` produces, so image- and feature-level IPD are
-  interchangeable. Each sample's metainfo gets ``cam2img = A K``,
+  interchangeable. Each virtual sample's metainfo has ``cam2img = A K``,
   ``ori_cam2img = K`` and ``ipd_affine = A`` (``O`` frame). When the sample
   already carries ``ipd_affine`` (IPD applied before), ``ori_cam2img`` is kept and
   ``ipd_affine`` becomes ``A @ ipd_affine``; as its ``cam2img`` then has focal
   ``Phi``, a second IPD is the identity.
 * Targets. 2D ground truth lives in network-input pixels ``I``;
-  ``T_in = D_0^-1 T_0`` maps ``O`` to ``I`` and ``A_in = T_in A T_in^-1``
-  moves ``gt_instances_3d.centers_2d`` and ``gt_instances.bboxes`` (clipped to
+  ``T_in = D_0^-1 T_0`` (:func:`~mono3d_plugins.geometry.virtual_camera.input_frame`)
+  maps ``O`` to ``I`` and ``A_in = T_in A T_in^-1`` moves
+  ``gt_instances_3d.centers_2d`` and ``gt_instances.bboxes`` (clipped to
   ``img_shape``). Instances whose centre leaves the image, or whose box
   vanishes, are dropped from both (see
   :func:`~mono3d_plugins.geometry.virtual_camera.warp_instances_2d`); depths
   and 3D boxes are unchanged (the virtual camera has the same pose).
 
-Heads therefore need no change: heatmap targets, decoding and losses all run in
-the virtual camera. Heads that output 2D quantities in input pixels (2D boxes)
-map them back with ``A_in^-1``; visualising on the original image needs
-``ori_cam2img``.
+The neck is pure: it returns the warped features together with new data samples
+holding the virtual metas and targets (:class:`IPDNeckOutput`) and changes
+neither the features nor the samples it is given.
+
+Heads therefore need no change: given the virtual samples, heatmap targets,
+decoding and losses all run in the virtual camera. Heads that output 2D
+quantities in input pixels (2D boxes) map them back with ``A_in^-1``.
 """
 import copy
 from typing import List, NamedTuple, Optional, Sequence, Tuple
@@ -73,9 +77,32 @@ from mmengine.model import BaseModule
 from torch import Tensor
 
 from mono3d_plugins.geometry.intrinsics import CameraInputError
-from mono3d_plugins.geometry.virtual_camera import virtual_camera, warp_instances_2d
+from mono3d_plugins.geometry.virtual_camera import (
+    input_frame,
+    virtual_camera,
+    warp_instances_2d,
+)
 
 from .transforms import check_ipd_options, like
+
+
+class IPDNeckOutput(NamedTuple):
+    """What :meth:`IPDNeck.forward` returns (the features and samples it is given stay unchanged).
+
+    Attributes:
+        feats (tuple[Tensor]): ``L`` levels ``(B, C_l, H_l, W_l)`` in each sample's
+            virtual camera, shapes as the input levels.
+        batch_data_samples (list[Det3DDataSample]): ``B`` new samples, the virtual
+            camera of each input sample (what a head reads): metainfo with
+            ``cam2img = A K`` (the input's container type), ``ori_cam2img`` and
+            ``ipd_affine`` (float64 (3, 3)); ``gt_instances_3d.centers_2d`` (N', 2) and
+            ``gt_instances.bboxes`` (N', 4) moved by ``A_in``, the ``N - N'``
+            instances that left the image dropped from both. All other fields are
+            the input sample's values (shared, not copied).
+    """
+
+    feats: Tuple[Tensor, ...]
+    batch_data_samples: List[Det3DDataSample]
 
 
 class _SamplePlan(NamedTuple):
@@ -91,6 +118,14 @@ def sample_label(index: int, metainfo: dict) -> str:
     """``'batch sample 3 (path/to/img.png)'``: how errors name a sample."""
     where = metainfo.get('img_path', metainfo.get('sample_idx'))
     return f'batch sample {index}' + (f' ({where})' if where is not None else '')
+
+
+def network_input_shape(metainfo: dict, where: str) -> Tuple[int, int]:
+    """``(H_in, W_in)`` of the network input: ``batch_input_shape``, else ``pad_shape``."""
+    shape = metainfo.get('batch_input_shape', metainfo.get('pad_shape'))
+    if shape is None:
+        raise KeyError(f'{where}: metainfo has neither batch_input_shape nor pad_shape')
+    return tuple(shape[:2])
 
 
 def _ground_truth(sample: Det3DDataSample):
@@ -128,8 +163,9 @@ class IPDNeck(BaseModule):
         the same shapes. ``batch_data_samples``: ``B`` ``Det3DDataSample`` whose
         metainfo holds ``cam2img`` ((3|4, 3|4)) and, in SMOKE pipelines,
         ``trans_mat`` ((3, 3) or a list of ``L``), plus ``img_shape`` and
-        ``batch_input_shape`` / ``pad_shape``. See the module docstring for the
-        derivation and the metainfo / ground truth it updates.
+        ``batch_input_shape`` / ``pad_shape``. The output is an
+        :class:`IPDNeckOutput`; see the module docstring for the derivation and
+        the virtual metainfo / ground truth.
     """
 
     def __init__(self, virtual_focal: float = 1000.0, center: str = 'principal_point',
@@ -142,26 +178,24 @@ class IPDNeck(BaseModule):
         self.scale_limits = None if scale_limits is None else tuple(scale_limits)
 
     def forward(self, feats: Tuple[Tensor, ...],
-                batch_data_samples: List[Det3DDataSample]) -> Tuple[Tensor, ...]:
-        """Warp ``feats`` per sample and update the samples' metainfo and 2D targets.
+                batch_data_samples: List[Det3DDataSample]) -> IPDNeckOutput:
+        """Warp ``feats`` per sample; new samples carry the virtual metainfo and 2D targets.
 
         Args:
             feats: ``L`` feature levels ``(B, C_l, H_l, W_l)``.
-            batch_data_samples: the ``B`` samples of the batch, updated in place.
+            batch_data_samples: the ``B`` samples of the batch (not changed).
 
         Returns:
-            tuple[Tensor]: the virtual-camera features, shapes as ``feats``.
+            IPDNeckOutput: the virtual-camera features (shapes as ``feats``) and samples.
         """
         feats = tuple(feats)
         self._check_batch(feats, batch_data_samples)
         sizes = [tuple(feat.shape[-2:]) for feat in feats]
-        # every sample is checked before any is changed
         plans = [self._plan(i, sample, sizes) for i, sample in enumerate(batch_data_samples)]
         outs = tuple(self._warp_level(feat, [plan.feature_affines[level] for plan in plans])
                      for level, feat in enumerate(feats))
-        for sample, plan in zip(batch_data_samples, plans):
-            self._update_sample(sample, plan)
-        return outs
+        return IPDNeckOutput(outs, [self._virtual_sample(sample, plan)
+                                    for sample, plan in zip(batch_data_samples, plans)])
 
     @staticmethod
     def _check_batch(feats: Tuple[Tensor, ...], samples: List[Det3DDataSample]) -> None:
@@ -183,12 +217,9 @@ class IPDNeck(BaseModule):
 
     def _level_maps(self, where: str, meta: dict, sizes: List[Tuple[int, int]]):
         """``T_l`` (cam2img frame -> level ``l``) and ``T_in`` (-> network input)."""
-        shape = meta.get('batch_input_shape', meta.get('pad_shape'))
-        if shape is None:
-            raise KeyError(f'{where}: metainfo has neither batch_input_shape nor pad_shape')
-        in_h, in_w = shape[:2]
+        input_shape = network_input_shape(meta, where)
+        in_h, in_w = input_shape
         (h0, w0) = sizes[0]
-        input_to_level0 = np.diag([w0 / in_w, h0 / in_h, 1.0])
         trans_mat = meta.get('trans_mat')
         if trans_mat is None:
             levels = [np.diag([w / in_w, h / in_h, 1.0]) for h, w in sizes]
@@ -202,7 +233,7 @@ class IPDNeck(BaseModule):
             else:
                 level0 = _invertible(trans_mat, where, 'trans_mat')
                 levels = [np.diag([w / w0, h / h0, 1.0]) @ level0 for h, w in sizes]
-        return levels, np.linalg.inv(input_to_level0) @ levels[0]
+        return levels, input_frame(trans_mat, input_shape, sizes[0])
 
     def _plan(self, index: int, sample: Det3DDataSample,
               sizes: List[Tuple[int, int]]) -> _SamplePlan:
@@ -248,28 +279,33 @@ class IPDNeck(BaseModule):
         return out
 
     @staticmethod
-    def _update_sample(sample: Det3DDataSample, plan: _SamplePlan) -> None:
+    def _virtual_sample(sample: Det3DDataSample, plan: _SamplePlan) -> Det3DDataSample:
+        """A new sample in the virtual camera of ``plan``; ``sample`` itself is not changed."""
         meta = sample.metainfo
+        virtual = sample.clone()  # new containers: values are replaced below, never changed
         updates = dict(cam2img=like(meta['cam2img'], plan.cam2img))
         if meta.get('ipd_affine') is None:
             updates.update(ori_cam2img=copy.deepcopy(meta['cam2img']), ipd_affine=plan.affine)
         else:
             updates['ipd_affine'] = plan.affine @ np.asarray(meta['ipd_affine'], np.float64)
-        sample.set_metainfo(updates)
+        virtual.set_metainfo(updates)
 
         gt_3d, gt_2d = _ground_truth(sample)
         centers = gt_3d.centers_2d if gt_3d is not None and 'centers_2d' in gt_3d else None
         bboxes = gt_2d.bboxes if gt_2d is not None and 'bboxes' in gt_2d else None
         if centers is None and bboxes is None:
-            return
+            return virtual
         bboxes_v, centers_v, keep = warp_instances_2d(plan.input_affine, meta['img_shape'],
                                                       bboxes, centers)
-        if centers is not None:
-            gt_3d.centers_2d = centers_v.to(centers.dtype)
-        if bboxes is not None:
-            gt_2d.bboxes = bboxes_v.to(bboxes.dtype)
-        if not bool(keep.all()):  # both hold the same instances (checked in _plan)
-            if gt_3d is not None:
-                sample.gt_instances_3d = gt_3d[keep]
-            if gt_2d is not None:
-                sample.gt_instances = gt_2d[keep]
+        drop = not bool(keep.all())  # both hold the same instances (checked in _plan)
+        if gt_3d is not None:
+            gt_3d = gt_3d.clone()
+            if centers is not None:
+                gt_3d.centers_2d = centers_v.to(centers.dtype)
+            virtual.gt_instances_3d = gt_3d[keep] if drop else gt_3d
+        if gt_2d is not None:
+            gt_2d = gt_2d.clone()
+            if bboxes is not None:
+                gt_2d.bboxes = bboxes_v.to(bboxes.dtype)
+            virtual.gt_instances = gt_2d[keep] if drop else gt_2d
+        return virtual

@@ -19,7 +19,6 @@ from mmengine.structures import InstanceData
 from mono3d_plugins import synthetic
 from mono3d_plugins.geometry import apply_affine, virtual_camera
 from mono3d_plugins.ipd3d import IPD3D
-from mono3d_plugins.ipd3d.ipd3d_detector import PIPELINE_META
 
 ORI_SIZE = (1600, 900)  # (W, H) of the nuScenes cameras
 IMG_SCALE = (640, 360)  # AffineResize output, k = 0.4; stride-4 map 160 x 90
@@ -162,7 +161,8 @@ def test_decoded_boxes_are_in_the_real_camera_frame(center):
     samples, imgs = blob_batch()
     with torch.no_grad():
         out = model.predict(dict(imgs=imgs), samples)
-    for name, sample in zip(('front', 'rear'), out):
+        _, virtual = model.head_inputs(dict(imgs=imgs), samples)
+    for name, sample, head_sample in zip(('front', 'rear'), out, virtual):
         boxes = sample.pred_instances_3d.bboxes_3d
         assert len(boxes) == 1
         centre = boxes.gravity_center[0].double().numpy()
@@ -172,11 +172,13 @@ def test_decoded_boxes_are_in_the_real_camera_frame(center):
         # give) is off by |x| |1 - s| laterally: the features really were warped
         wrong_x = POINTS[name][0] * scale
         assert abs(centre[0] - wrong_x) > 0.5
-        meta = sample.metainfo
-        np.testing.assert_allclose(meta['cam2img'], CAMS[name])  # the original camera again
+        assert sample.metainfo['cam2img'] == CAMS[name]  # the caller's sample as packed
+        assert 'ipd_affine' not in sample.metainfo and 'ori_cam2img' not in sample.metainfo
+        # the head decoded in the virtual camera
+        meta = head_sample.metainfo
         np.testing.assert_allclose(meta['ori_cam2img'], CAMS[name])
         np.testing.assert_allclose(np.diag(meta['ipd_affine'])[:2], scale)
-        assert meta[PIPELINE_META] == dict(cam2img=CAMS[name], ori_cam2img=None, ipd_affine=None)
+        np.testing.assert_allclose(np.diag(meta['cam2img'])[:2], 1000.0)
 
 
 def test_without_ipd_the_same_blobs_decode_in_place():
@@ -187,7 +189,7 @@ def test_without_ipd_the_same_blobs_decode_in_place():
     for name, sample in zip(('front', 'rear'), out):
         centre = sample.pred_instances_3d.bboxes_3d.gravity_center[0].double().numpy()
         assert np.abs(centre - POINTS[name]).max() < centre_error_bound(CAMS[name][0][0])
-        assert 'ipd_affine' not in sample.metainfo and PIPELINE_META not in sample.metainfo
+        assert 'ipd_affine' not in sample.metainfo
 
 
 def test_predict_twice_and_loss_do_not_apply_the_affine_twice():
@@ -208,9 +210,8 @@ def test_predict_twice_and_loss_do_not_apply_the_affine_twice():
 
     # loss: the head sees the neck's virtual samples, the caller's stay as packed
     losses = model.loss(dict(imgs=imgs), samples)
-    copies = [copy.deepcopy(s) for s in before]
-    feats = model.ipd_neck(model.backbone(imgs), copies)
-    expected = model.bbox_head.loss(feats, copies)
+    feats, virtual = model.ipd_neck(model.backbone(imgs), before)
+    expected = model.bbox_head.loss(feats, virtual)
     for key in expected:
         torch.testing.assert_close(losses[key], expected[key], rtol=0, atol=0)
     for s, b in zip(samples, before):
@@ -218,21 +219,24 @@ def test_predict_twice_and_loss_do_not_apply_the_affine_twice():
         assert 'ipd_affine' not in s.metainfo
         torch.testing.assert_close(s.gt_instances.bboxes, b.gt_instances.bboxes)
         torch.testing.assert_close(s.gt_instances_3d.centers_2d, b.gt_instances_3d.centers_2d)
-    assert not torch.allclose(copies[0].gt_instances.bboxes, before[0].gt_instances.bboxes)
+    assert not torch.allclose(virtual[0].gt_instances.bboxes, before[0].gt_instances.bboxes)
 
     with torch.no_grad():
         first = [s.pred_instances_3d.bboxes_3d.tensor.clone()
                  for s in model.predict(dict(imgs=imgs), samples)]
-        records = [copy.deepcopy(s.metainfo) for s in samples]
         second = model.predict(dict(imgs=imgs), samples)
         # a loss after predict starts from the pipeline's state as well
         torch.testing.assert_close(model.loss(dict(imgs=imgs), samples)['loss_cls'],
                                    losses['loss_cls'], rtol=0, atol=0)
-    for s, boxes, record in zip(second, first, records):
+    for s, boxes, record in zip(second, first, before):
         torch.testing.assert_close(s.pred_instances_3d.bboxes_3d.tensor, boxes, rtol=0, atol=0)
-        for key in ('cam2img', 'ori_cam2img', 'ipd_affine'):
-            np.testing.assert_array_equal(s.metainfo[key], record[key])
-        assert s.metainfo[PIPELINE_META] == record[PIPELINE_META]
+        # predict adds the predictions and changes nothing else
+        assert s.metainfo.keys() == record.metainfo.keys()
+        for key in ('cam2img', 'trans_mat'):
+            np.testing.assert_array_equal(s.metainfo[key], record.metainfo[key])
+        assert 'ipd_affine' not in s.metainfo
+        torch.testing.assert_close(s.gt_instances.bboxes, record.gt_instances.bboxes,
+                                   rtol=0, atol=0)
 
 
 def test_tensor_mode_needs_the_samples_and_warps_like_predict():
@@ -241,8 +245,7 @@ def test_tensor_mode_needs_the_samples_and_warps_like_predict():
     with pytest.raises(ValueError, match='needs the batch data samples'):
         model(dict(imgs=imgs), mode='tensor')
     cls_scores, _ = model(dict(imgs=imgs), samples, mode='tensor')
-    virtual = copy.deepcopy(samples)
-    expected = model.bbox_head(model.ipd_neck(model.backbone(imgs), virtual))[0]
+    expected = model.bbox_head(model.ipd_neck(model.backbone(imgs), samples).feats)[0]
     torch.testing.assert_close(cls_scores[0], expected[0], rtol=0, atol=0)
     assert 'ipd_affine' not in samples[0].metainfo
 
@@ -264,7 +267,7 @@ def test_2d_boxes_come_back_in_real_input_pixels():
         assert sample.pred_instances.labels.tolist() == [0]
 
 
-def test_image_level_ipd_is_restored_and_rewound():
+def test_image_level_ipd_decodes_the_real_point_and_predicts_twice_the_same():
     """Samples as VirtualCameraTransform packs them (image already virtual), no ipd_neck."""
     model = blob_detector(ipd_neck=None)
     samples, pixels = [], []
@@ -280,10 +283,12 @@ def test_image_level_ipd_is_restored_and_rewound():
     for name, sample, centre in zip(('front', 'rear'), second, first):
         assert np.abs(centre[0].double().numpy() - POINTS[name]).max() < \
             centre_error_bound(1000.0)
-        torch.testing.assert_close(sample.pred_instances_3d.bboxes_3d.gravity_center, centre)
-        np.testing.assert_allclose(sample.metainfo['cam2img'], CAMS[name])
-        np.testing.assert_allclose(sample.metainfo[PIPELINE_META]['cam2img'],
+        torch.testing.assert_close(sample.pred_instances_3d.bboxes_3d.gravity_center, centre,
+                                   rtol=0, atol=0)
+        # the metainfo stays as packed: virtual cam2img, the real camera in ori_cam2img
+        np.testing.assert_allclose(sample.metainfo['cam2img'],
                                    virtual_camera(np.asarray(CAMS[name]), 1000.0)[1])
+        assert sample.metainfo['ori_cam2img'] == CAMS[name]
 
 
 def fixed_prediction_detector(**test_cfg):

@@ -78,10 +78,10 @@ def test_focal_equal_to_phi_is_the_identity():
     feats = feature_map([(96, 320), (48, 160)], batch=2, channels=3)
     samples = [sample(cam), sample(cam, ori_size=(1600, 900))]
     out = neck()(feats, samples)
-    for f, o in zip(feats, out):
+    for f, o in zip(feats, out.feats):
         assert o.shape == f.shape
         torch.testing.assert_close(o, f, atol=1e-6, rtol=0)
-    for s in samples:
+    for s in out.batch_data_samples:
         np.testing.assert_allclose(s.metainfo['ipd_affine'], np.eye(3), atol=1e-12)
         np.testing.assert_allclose(s.metainfo['cam2img'], cam)
 
@@ -90,7 +90,7 @@ def test_near_identity_goes_through_the_sampler_exactly():
     """s = 1 - 1e-9 takes the grid_sample path: pixel centres must map onto themselves."""
     cam = [[1000.0 * (1 + 1e-9), 0, 600], [0, 1000.0, 180], [0, 0, 1]]
     feats = tuple(f.double() for f in feature_map([(96, 320), (48, 160)], channels=2))
-    out = neck()(feats, [sample(cam)])
+    out = neck()(feats, [sample(cam)]).feats
     for f, o in zip(feats, out):
         torch.testing.assert_close(o, f, atol=1e-6, rtol=0)
 
@@ -113,8 +113,7 @@ def test_blob_moves_where_the_affine_predicts(cam, scale, offset, center):
     level_maps = [np.diag([w / 320, h / 96, 1.0]) @ trans for h, w in sizes]
     feats = tuple(blob(h, w, (t @ point)[:2], sigma * w / 320)[None, None]
                   for (h, w), t in zip(sizes, level_maps))
-    s = sample(cam, ori_size=ori_size)
-    out = neck(center=center)(feats, [s])
+    out, (s, ) = neck(center=center)(feats, [sample(cam, ori_size=ori_size)])
     affine = s.metainfo['ipd_affine']
     np.testing.assert_allclose(np.diag(affine)[:2], scale, rtol=1e-12)
     for (_, w), t, o in zip(sizes, level_maps, out):
@@ -132,8 +131,8 @@ def test_zoom_out_pads_zeros_and_zoom_in_crops():
     ones = (torch.ones(1, 2, height, width),)
     trans = smoke_trans_mat(1600, 900).astype(np.float64)
     cam = [[2000.0, 0, 700], [0, 2000.0, 500], [0, 0, 1]]  # s = 0.5
-    s = sample(cam, ori_size=(1600, 900))
-    out = neck()(ones, [s])[0][0, 0]
+    out, (s, ) = neck()(ones, [sample(cam, ori_size=(1600, 900))])
+    out = out[0][0, 0]
     m_inv = np.linalg.inv(trans @ s.metainfo['ipd_affine'] @ np.linalg.inv(trans))
     xs, ys = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
     src = apply_affine(m_inv, np.stack([xs.ravel(), ys.ravel()], -1)).reshape(height, width, 2)
@@ -146,7 +145,7 @@ def test_zoom_out_pads_zeros_and_zoom_in_crops():
     np.testing.assert_allclose(out.numpy()[inside], 1.0, atol=1e-6)
     # zoom-in: every output cell samples the inside of the map, nothing is padded
     cam = [[500.0, 0, 700], [0, 500.0, 500], [0, 0, 1]]  # s = 2
-    out = neck()(ones, [sample(cam, ori_size=(1600, 900))])[0][0, 0]
+    out = neck()(ones, [sample(cam, ori_size=(1600, 900))]).feats[0][0, 0]
     assert out.min() > 0.99 - 1e-6
 
 
@@ -157,7 +156,7 @@ def test_gradcheck_float64():
     def run(feat):
         samples = [sample(c, ori_size=(24, 16), trans_mat=False, img_shape=(16, 24),
                           pad_shape=(16, 24), batch_input_shape=(16, 24)) for c in cams]
-        return neck()((feat,), samples)[0]
+        return neck()((feat,), samples).feats[0]
 
     feat = torch.randn(2, 2, 4, 6, dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(run, (feat,))
@@ -169,13 +168,13 @@ def test_mixed_camera_batch_each_sample_its_own_affine():
     ori_sizes = [(1242, 375), (1600, 900), (1600, 900)]
     feats = feature_map(sizes, batch=3, channels=4, seed=3)
     samples = [sample(c, ori_size=o) for c, o in zip(cams, ori_sizes)]
-    out = neck()(feats, samples)
+    out, virtual_samples = neck()(feats, samples)
     for i, (cam, ori) in enumerate(zip(cams, ori_sizes)):
-        alone = neck()(tuple(f[i:i + 1] for f in feats), [sample(cam, ori_size=ori)])
+        alone = neck()(tuple(f[i:i + 1] for f in feats), [sample(cam, ori_size=ori)]).feats
         for level in range(2):
             torch.testing.assert_close(out[level][i:i + 1], alone[level], atol=1e-6, rtol=0)
             assert not torch.allclose(out[level][i], feats[level][i], atol=1e-2)
-        meta = samples[i].metainfo
+        meta = virtual_samples[i].metainfo
         np.testing.assert_allclose(np.diag(meta['ipd_affine'])[:2], 1000 / np.diag(cam)[:2])
         np.testing.assert_allclose(meta['ori_cam2img'], cam)
         virtual = np.asarray(meta['cam2img'])
@@ -187,10 +186,10 @@ def test_mixed_camera_batch_each_sample_its_own_affine():
 def test_per_level_trans_mat_list_matches_the_derived_levels():
     cam = NUS_BACK
     feats = feature_map([(96, 320), (48, 160)], channels=2, seed=5)
-    derived = neck()(feats, [sample(cam, ori_size=(1600, 900))])
+    derived = neck()(feats, [sample(cam, ori_size=(1600, 900))]).feats
     trans = smoke_trans_mat(1600, 900)
     listed = sample(cam, trans_mat=[trans, np.diag([0.5, 0.5, 1]).astype(np.float32) @ trans])
-    given = neck()(feats, [listed])
+    given = neck()(feats, [listed]).feats
     for a, b in zip(derived, given):
         torch.testing.assert_close(a, b, atol=1e-5, rtol=0)
     with pytest.raises(ValueError, match='2 trans_mat for 1 feature levels'):
@@ -204,9 +203,9 @@ def test_without_trans_mat_cam2img_is_in_input_pixels():
                batch_input_shape=(192, 640))
     point = np.array([400.0, 100.0, 1.0])  # an input pixel, seen at point / 8 on stride 8
     feats = (blob(24, 80, point[:2] / 8, 1.5)[None, None],)
-    out = neck()(feats, [s])[0][0, 0]
+    out, (s, ) = neck()(feats, [s])
     expected = (s.metainfo['ipd_affine'] @ point)[:2] / 8
-    cx, cy, _ = moments(out)
+    cx, cy, _ = moments(out[0][0, 0])
     assert abs(cx - expected[0]) < 0.03 and abs(cy - expected[1]) < 0.03
     assert 'trans_mat' not in s.metainfo
 
@@ -222,8 +221,7 @@ def test_smoke_decoding_through_virtual_metas_recovers_the_box():
     centres = boxes.gravity_center.double()
     labels = torch.tensor([[2, 2, 0]])
     cam = np.asarray(KITTI_P2)
-    s = sample(KITTI_P2)
-    neck()((torch.zeros(1, 1, 96, 320),), [s])
+    _, (s, ) = neck()((torch.zeros(1, 1, 96, 320),), [sample(KITTI_P2)])
     meta = s.metainfo
 
     def decode(cam2img, trans_mat):
@@ -258,22 +256,30 @@ def test_smoke_decoding_through_virtual_metas_recovers_the_box():
     assert (wrong - centres).abs().max() > 0.1
 
 
-def test_ground_truth_moves_to_the_virtual_input_frame():
-    ori = (1242, 375)
-    trans = smoke_trans_mat(*ori).astype(np.float64)
-    to_input = np.diag([4.0, 4.0, 1.0]) @ trans  # AffineResize's original -> 1280 x 384
+#: AffineResize's original KITTI image (1242 x 375) -> network input (1280 x 384)
+KITTI_TO_INPUT = np.diag([4.0, 4.0, 1.0]) @ smoke_trans_mat(1242, 375).astype(np.float64)
+
+
+def two_car_sample(**meta):
+    """A KITTI sample with two cars; the second (x = -9 m at 12 m) leaves a zoomed-in image."""
     boxes = CameraInstance3DBoxes(torch.tensor(
         [[1.0, 1.6, 20.0, 3.9, 1.6, 1.6, 0.0], [-9.0, 1.6, 12.0, 3.9, 1.6, 1.6, 0.0]]))
-    cam = np.asarray(KITTI_P2)
-    centres_img = apply_affine(to_input, _project(cam, boxes.gravity_center.double().numpy()))
-    s = sample(KITTI_P2, ori_size=ori)
+    centres_img = apply_affine(KITTI_TO_INPUT, _project(np.asarray(KITTI_P2),
+                                                        boxes.gravity_center.double().numpy()))
+    s = sample(KITTI_P2, ori_size=(1242, 375), **meta)
     s.gt_instances_3d = InstanceData(bboxes_3d=boxes, labels_3d=torch.tensor([2, 2]),
                                      centers_2d=torch.tensor(centres_img, dtype=torch.float32),
                                      depths=boxes.gravity_center[:, 2])
     s.gt_instances = InstanceData(
         bboxes=torch.tensor(np.concatenate([centres_img - 30, centres_img + 30], 1),
                             dtype=torch.float32), labels=torch.tensor([2, 2]))
-    neck()((torch.zeros(1, 1, 96, 320),), [s])
+    return s, boxes
+
+
+def test_ground_truth_moves_to_the_virtual_input_frame():
+    to_input = KITTI_TO_INPUT
+    s, boxes = two_car_sample()
+    _, (s, ) = neck()((torch.zeros(1, 1, 96, 320),), [s])
     meta = s.metainfo
     # the second car (x = -9 m at 12 m) leaves the zoomed-in image: dropped from both
     assert len(s.gt_instances_3d) == 1 and len(s.gt_instances) == 1
@@ -296,13 +302,68 @@ def _project(cam2img, points):
 
 def test_applying_twice_is_the_identity_and_composes_the_record():
     feats = feature_map([(96, 320)], seed=2)
-    s = sample(NUS_BACK, ori_size=(1600, 900))
-    once = neck()(feats, [s])
-    affine = s.metainfo['ipd_affine'].copy()
-    twice = neck()(once, [s])
-    torch.testing.assert_close(twice[0], once[0], atol=0, rtol=0)
+    once = neck()(feats, [sample(NUS_BACK, ori_size=(1600, 900))])
+    affine = once.batch_data_samples[0].metainfo['ipd_affine'].copy()
+    twice = neck()(*once)
+    torch.testing.assert_close(twice.feats[0], once.feats[0], atol=0, rtol=0)
+    s = twice.batch_data_samples[0]
     np.testing.assert_allclose(s.metainfo['ipd_affine'], affine, atol=1e-12)
     np.testing.assert_allclose(s.metainfo['ori_cam2img'], NUS_BACK)
+
+
+def snapshot(s):
+    """Deep copies of a data sample's metainfo and ground-truth fields."""
+    return dict(meta=copy.deepcopy(s.metainfo),
+                gt={key: {k: copy.deepcopy(v) for k, v in getattr(s, key).items()}
+                    for key in ('gt_instances_3d', 'gt_instances') if key in s})
+
+
+def assert_same(got, want, where='sample'):
+    """Exact equality of nested dicts / lists of arrays, tensors, 3D boxes and plain values."""
+    if isinstance(want, dict):
+        assert got.keys() == want.keys(), where
+        for key in want:
+            assert_same(got[key], want[key], f'{where}.{key}')
+    elif isinstance(want, (list, tuple)):
+        assert type(got) is type(want) and len(got) == len(want), where
+        for i, (g, w) in enumerate(zip(got, want)):
+            assert_same(g, w, f'{where}[{i}]')
+    elif isinstance(want, torch.Tensor):
+        assert got.dtype == want.dtype and torch.equal(got, want), where
+    elif isinstance(want, np.ndarray):
+        assert got.dtype == want.dtype, where
+        np.testing.assert_array_equal(got, want, err_msg=where)
+    elif isinstance(want, CameraInstance3DBoxes):
+        assert_same(got.tensor, want.tensor, where)
+    else:
+        assert got == want, where
+
+
+@pytest.mark.parametrize('ipd_record', [False, True])
+def test_the_neck_changes_neither_its_samples_nor_its_features(ipd_record):
+    """Pure: metainfo and ground truth of the inputs deep-equal before / after forward."""
+    # with an earlier IPD's record (ori_cam2img, ipd_affine) the output composes it
+    meta = dict(ipd_affine=np.diag([0.9, 0.9, 1.0]), ori_cam2img=NUS_FRONT) if ipd_record else {}
+    cars, _ = two_car_sample(**meta)
+    samples = [cars, sample(NUS_BACK, ori_size=(1600, 900))]
+    feats = feature_map([(96, 320), (48, 160)], batch=2, channels=2, seed=7)
+    before = [snapshot(s) for s in samples]
+    feats_before = [f.clone() for f in feats]
+    gt_objects = [(s.get('gt_instances_3d'), s.get('gt_instances')) for s in samples]
+    out, virtual = neck()(feats, samples)
+    for s, b, objects in zip(samples, before, gt_objects):
+        assert_same(snapshot(s), b)
+        assert s.get('gt_instances_3d') is objects[0] and s.get('gt_instances') is objects[1]
+    for f, b in zip(feats, feats_before):
+        assert torch.equal(f, b)
+    # the output is what changed: a dropped car, moved centres, the virtual camera
+    assert len(cars.gt_instances_3d) == 2 and len(virtual[0].gt_instances_3d) == 1
+    assert not torch.equal(virtual[0].gt_instances_3d.centers_2d,
+                           cars.gt_instances_3d.centers_2d[:1])
+    for s, v in zip(samples, virtual):
+        assert v is not s and 'ipd_affine' in v.metainfo
+        assert not np.allclose(v.metainfo['cam2img'], s.metainfo['cam2img'])
+    assert not any(torch.equal(o, f) for o, f in zip(out, feats))
 
 
 def test_bad_inputs_raise_naming_the_sample():
@@ -335,7 +396,7 @@ def test_bad_inputs_raise_naming_the_sample():
     mismatched.gt_instances_3d = InstanceData(centers_2d=torch.zeros(3, 2))
     with pytest.raises(ValueError, match='batch sample 1 .*disagree on the number'):
         neck()(feats, [first, mismatched])
-    assert 'ipd_affine' not in first.metainfo  # checked before any sample is changed
+    assert 'ipd_affine' not in first.metainfo  # the inputs are never changed
     with pytest.raises(ValueError, match='batch size'):
         neck()((feats[0], feats[0][:1]), [sample(NUS_BACK), sample(NUS_BACK)])
     for kwargs in (dict(center='middle'), dict(virtual_focal=-1.0),
@@ -352,8 +413,7 @@ def test_feature_level_equals_image_level_then_affine_resize(upstream_testdata, 
     feature_level = kitti_dataset(upstream_testdata, tmp_path / 'feature', LOAD + tail)
     for i in range(len(image_level)):
         want = image_level[i]['data_samples']
-        got = feature_level[i]['data_samples']
-        neck()((torch.zeros(1, 1, 96, 320),), [got])
+        _, (got, ) = neck()((torch.zeros(1, 1, 96, 320),), [feature_level[i]['data_samples']])
         for key in ('cam2img', 'ori_cam2img', 'ipd_affine', 'trans_mat'):
             np.testing.assert_allclose(np.asarray(got.metainfo[key], np.float64),
                                        np.asarray(want.metainfo[key], np.float64),
@@ -380,7 +440,8 @@ def test_upstream_smoke_head_trains_and_predicts_on_ipd_features(upstream_testda
     dataset = kitti_dataset(upstream_testdata, tmp_path, pipeline)
     torch.manual_seed(0)
     samples = [dataset[i]['data_samples'] for i in range(len(dataset))]
-    feats = neck(virtual_focal=900.0)(feature_map([(96, 320)], batch=2, channels=32), samples)
+    feats, samples = neck(virtual_focal=900.0)(feature_map([(96, 320)], batch=2, channels=32),
+                                               samples)
     losses = head.loss(feats, samples)
     total = sum(v for k, v in losses.items() if 'loss' in k)
     assert torch.isfinite(total) and total > 0
