@@ -149,3 +149,20 @@ def test_warp_instances_2d_moves_clips_and_drops():
                                                  torch.tensor(centers))
     np.testing.assert_allclose(new_b_t.numpy(), new_b)
     np.testing.assert_array_equal(keep_t.numpy(), keep)
+
+
+def test_input_frame_maps_the_cam2img_frame_to_network_input_pixels():
+    """AffineResize (1600 x 900 -> 640 x 360, stride 4): T_in = D_0^-1 trans_mat is its image
+    affine, original pixel p -> 0.4 p, whatever the stride of the level-0 map."""
+    from mono3d_plugins.geometry.virtual_camera import input_frame
+    k = 0.4 / 4
+    trans_mat = np.array([[k, 0, 0], [0, k, 0], [0, 0, 1]], dtype=np.float32)
+    to_input = input_frame(trans_mat, (360, 640, 3), (90, 160))
+    assert to_input.dtype == np.float64
+    np.testing.assert_allclose(apply_affine(to_input, np.array([[1600.0, 900.0], [800, 450]])),
+                               [[640.0, 360.0], [320, 180]], rtol=1e-6)
+    # a per-level list: level 0 is the frame, the other levels do not matter
+    stacked = np.stack([trans_mat, np.diag([k / 2, k / 2, 1]).astype(np.float32)])
+    np.testing.assert_array_equal(input_frame(stacked, (360, 640), (90, 160)), to_input)
+    # without trans_mat cam2img already is in input pixels
+    np.testing.assert_array_equal(input_frame(None, (360, 640), (45, 80)), np.eye(3))
