@@ -54,20 +54,13 @@ from mmdet3d.registry import MODELS
 from mmengine.model import BaseModule
 from torch import Tensor, nn
 
+from mono3d_plugins.geometry.intrinsics import sample_name
+
 DEPTH_MEAN = 30.837
 DEPTH_STD = 19.993
 MAX_DEPTH = 80.0
 MODES = ('external', 'raw', 'e2e')
 REDUCTIONS = ('mean', 'min')
-
-
-def sample_name(data_sample) -> str:
-    """``img_path`` (or ``sample_idx``) of a data sample, for error messages."""
-    meta = getattr(data_sample, 'metainfo', {}) or {}
-    for key in ('img_path', 'sample_idx'):
-        if meta.get(key) is not None:
-            return f'{key}={meta[key]!r}'
-    return 'a data sample without img_path'
 
 
 def _as_map(value, name: str, key: str) -> Tensor:

@@ -46,30 +46,34 @@ construction, and the pipeline reads like the upstream one::
         dict(type='PackGAC3DInputs', keys=['img']),
     ]
 
-Pixel convention: integer pixel coordinates are pixel centres, as in the KITTI
-calibration and in ``cv2.warpAffine`` (which ``AffineResize`` uses). Dense
-maps are warped with the image's matrix by nearest neighbour (never averaging
-depths across an object boundary); sparse maps are *forward*-mapped: every
-valid pixel moves to the rounded image of its centre, the nearest depth wins a
-collision, nothing is interpolated or duplicated, empty pixels stay 0.
+Pixel convention: the maps are raster operations of
+:mod:`mono3d_plugins.geometry.depth_raster`, which index pixels as OpenCV does (integer
+centres, ``cv2.warpAffine``, which ``AffineResize`` warps the image with) so that the maps
+stay aligned with the image; that module and :mod:`mono3d_plugins.geometry.projection`
+(the package's convention, centres at ``i + 0.5``) say how the two relate. Dense maps are
+warped with the image's matrix by nearest neighbour (never averaging depths across an
+object boundary); sparse maps are *forward*-mapped: every valid pixel moves to the rounded
+image of its centre, the nearest depth wins a collision, nothing is interpolated or
+duplicated, empty pixels stay 0.
 Other geometric transforms (``Resize3D``, ``RandomCrop3D``, ...) do not know
 the maps: :class:`PackGAC3DInputs` raises when a map's size no longer matches
 the image's (a size-preserving warp such as IPD3D's ``VirtualCameraTransform``
 cannot be detected that way: do not combine it with depth maps).
 """
-import io
-import os.path as osp
-import warnings
 from typing import Dict, Optional, Sequence, Tuple, Union
 
-import cv2
 import mmcv
 import numpy as np
 import torch
 from mmcv.transforms import BaseTransform
 from mmdet3d.datasets.transforms import AffineResize, Pack3DDetInputs, RandomFlip3D
 from mmdet3d.registry import TRANSFORMS
-from mmengine.fileio import get
+
+from mono3d_plugins.geometry.depth_raster import points_to_depth_map, warp_depth
+from mono3d_plugins.geometry.intrinsics import sample_name, to_4x4
+from mono3d_plugins.geometry.poses import compose_poses
+
+from .depth_files import camera_key, depth_map_path, read_depth_file, sanitize_depth
 
 #: results keys of the depth maps this module produces and moves.
 DEPTH_KEYS = ('depth_map', 'gt_depth_map')
@@ -79,144 +83,6 @@ SPARSE_KEYS = ('gt_depth_map',)
 #: updating ``lidar2img`` (flip, affine, resize, crop).
 GEOMETRIC_KEYS = ('pcd_horizontal_flip', 'trans_mat', 'scale_factor', 'crop_offset',
                   'img_crop_offset')
-
-
-def sample_name(results: dict) -> str:
-    """Name of a pipeline sample for error messages: ``sample <idx> (<img_path>)``."""
-    path = results.get('img_path')
-    if path is None:
-        images = results.get('images') or {}
-        path = next((v.get('img_path') for v in images.values()
-                     if isinstance(v, dict) and v.get('img_path')), None)
-    idx = results.get('sample_idx')
-    if idx is None:
-        return str(path or 'sample')
-    return f'sample {idx}' + (f' ({path})' if path else '')
-
-
-def camera_key(results: dict, cam_key: Optional[str] = None) -> str:
-    """The camera whose image ``LoadImageFromFileMono3D`` loads (``'CAM2'``, or the only one)."""
-    images = results.get('images')
-    if not isinstance(images, dict) or not images:
-        raise KeyError(f'{sample_name(results)}: results has no images dict (use an mmdet3d '
-                       'v2 info file through KittiDataset / NuScenesDataset)')
-    if cam_key is not None:
-        if cam_key not in images:
-            raise KeyError(f'{sample_name(results)}: camera {cam_key!r} not in images '
-                           f'(available: {sorted(images)})')
-        return cam_key
-    if 'CAM2' in images:
-        return 'CAM2'
-    cams = [k for k, v in images.items() if isinstance(v, dict) and 'img_path' in v]
-    if len(cams) != 1:
-        raise KeyError(f'{sample_name(results)}: cannot tell the camera among {sorted(images)}; '
-                       'pass cam_key')
-    return cams[0]
-
-
-def sanitize_depth(depth: np.ndarray, where: str) -> np.ndarray:
-    """float32 copy of ``depth`` with non-finite and negative values set to 0 (with a warning)."""
-    depth = np.asarray(depth, dtype=np.float32)
-    bad = ~np.isfinite(depth) | (depth < 0)
-    if bad.any():
-        warnings.warn(f'{where}: {int(bad.sum())} non-finite or negative depth values set '
-                      'to 0 (invalid)', stacklevel=2)
-        depth = np.where(bad, np.float32(0), depth)
-    return depth
-
-
-def read_depth_file(path: str, scale: float = 256.0,
-                    backend_args: Optional[dict] = None) -> np.ndarray:
-    """Read one depth map in metres (float32 (H, W), not yet sanitised).
-
-    ``.npy``: a float array in metres (``scale`` is not applied); anything else
-    is decoded by OpenCV unchanged and must have one channel (KITTI-style
-    16-bit PNG), then divided by ``scale``.
-    """
-    data = get(path, backend_args=backend_args)
-    if path.endswith('.npy'):
-        depth = np.load(io.BytesIO(data), allow_pickle=False)
-        if depth.ndim == 3 and depth.shape[0] == 1:
-            depth = depth[0]
-        if depth.ndim != 2:
-            raise ValueError(f'{path}: depth array must be (H, W), got {depth.shape}')
-        return depth.astype(np.float32)
-    depth = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
-    if depth is None:
-        raise ValueError(f'{path}: not a decodable image')
-    if depth.ndim != 2:
-        raise ValueError(f'{path}: depth map must have one channel (16-bit PNG, '
-                         f'value = depth * {scale}), got shape {depth.shape}')
-    return (depth.astype(np.float64) / scale).astype(np.float32)
-
-
-def project_points(points: np.ndarray, lidar2img: np.ndarray, height: int, width: int,
-                   min_depth: float = 0.1,
-                   max_depth: Optional[float] = None) -> Tuple[np.ndarray, np.ndarray]:
-    """Project LiDAR points into a sparse depth map (nearest point wins a pixel).
-
-    ``uvw = lidar2img[:3] @ (x, y, z, 1)``; the depth is ``w`` (the camera z for
-    a KITTI ``P2`` or any ``K [R | t]``), the pixel ``(round(v/w), round(u/w))``
-    (integer coordinates are pixel centres). Points with depth
-    ``<= min_depth`` (behind or on the camera), above ``max_depth`` or outside
-    the image are dropped.
-
-    Returns:
-        ``(depth_map, pixels)``: float32 (H, W) map (0 = no point) and the
-        (N, 3) float64 ``(row, col, depth)`` of the kept points before the
-        nearest-wins reduction.
-    """
-    pts = np.asarray(points, dtype=np.float64)[:, :3]
-    mat = np.asarray(lidar2img, dtype=np.float64)
-    if mat.shape not in ((3, 4), (4, 4)):
-        raise ValueError(f'lidar2img must be (3, 4) or (4, 4), got {mat.shape}')
-    uvw = pts @ mat[:3, :3].T + mat[:3, 3]
-    depth = uvw[:, 2]
-    keep = np.isfinite(uvw).all(1) & (depth > min_depth)
-    if max_depth is not None:
-        keep &= depth <= max_depth
-    uvw, depth = uvw[keep], depth[keep]
-    cols = np.round(uvw[:, 0] / depth)
-    rows = np.round(uvw[:, 1] / depth)
-    inside = (cols >= 0) & (cols < width) & (rows >= 0) & (rows < height)
-    pixels = np.stack([rows[inside], cols[inside], depth[inside]], 1)
-    return splat(pixels, height, width), pixels
-
-
-def splat(pixels: np.ndarray, height: int, width: int) -> np.ndarray:
-    """(H, W) float32 map from (N, 3) ``(row, col, depth)``; the smallest depth wins a pixel."""
-    out = np.zeros((height, width), np.float32)
-    if len(pixels) == 0:
-        return out
-    flat = pixels[:, 0].astype(np.int64) * width + pixels[:, 1].astype(np.int64)
-    order = np.lexsort((pixels[:, 2], flat))
-    flat, depth = flat[order], pixels[order, 2]
-    first = np.ones(len(flat), bool)
-    first[1:] = flat[1:] != flat[:-1]
-    out.reshape(-1)[flat[first]] = depth[first]
-    return out
-
-
-def warp_depth(depth: np.ndarray, matrix: np.ndarray, size: Tuple[int, int],
-               sparse: bool) -> np.ndarray:
-    """Warp a depth map by the (2|3, 3) image affine ``matrix`` into ``size = (W, H)``.
-
-    Dense: ``cv2.warpAffine`` nearest neighbour (the image's sampling positions,
-    rounded). Sparse: every valid pixel ``p`` goes to ``round(matrix @ p)``,
-    nearest depth wins (see :func:`splat`).
-    """
-    width, height = int(size[0]), int(size[1])
-    matrix = np.asarray(matrix, dtype=np.float64)[:2]
-    if not sparse:
-        return cv2.warpAffine(depth, matrix, (width, height), flags=cv2.INTER_NEAREST,
-                              borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    rows, cols = np.nonzero(depth > 0)
-    dst = np.stack([cols, rows, np.ones_like(cols)], 1).astype(np.float64) @ matrix.T
-    new_cols, new_rows = np.round(dst[:, 0]), np.round(dst[:, 1])
-    inside = (new_cols >= 0) & (new_cols < width) & (new_rows >= 0) & (new_rows < height)
-    pixels = np.stack([new_rows[inside], new_cols[inside],
-                       depth[rows[inside], cols[inside]].astype(np.float64)], 1)
-    return splat(pixels, height, width)
 
 
 def check_map_shapes(results: dict, keys: Sequence[str], where: str) -> None:
@@ -297,30 +163,7 @@ class LoadDepthMap(BaseTransform):
 
     def depth_path(self, results: dict) -> str:
         """Path of the sample's depth map (rules in the class docstring)."""
-        cam = camera_key(results, self.cam_key)
-        img_info = results['images'][cam]
-        img_path = img_info.get('img_path') or results.get('img_path')
-        if not img_path:
-            raise KeyError(f'{sample_name(results)}: images[{cam!r}] has no img_path')
-        name = img_info.get('depth_map')
-        if not name:
-            name = osp.splitext(osp.basename(img_path))[0] + '.png'
-        if osp.isabs(name):
-            return name
-        img_dir = osp.dirname(img_path)
-        prefix = self.depth_prefix
-        if isinstance(prefix, dict):
-            if cam not in prefix:
-                raise KeyError(f'{sample_name(results)}: depth_prefix has no folder for '
-                               f'camera {cam!r} (has {sorted(prefix)})')
-            prefix = prefix[cam]
-        if prefix is None:
-            folder = osp.join(osp.dirname(osp.dirname(img_dir)), 'depth', osp.basename(img_dir))
-        else:
-            folder = prefix.replace('{camera}', osp.basename(img_dir)).replace('{cam_key}', cam)
-            if self.data_root is not None and not osp.isabs(folder):
-                folder = osp.join(self.data_root, folder)
-        return osp.join(folder, name)
+        return depth_map_path(results, self.depth_prefix, self.data_root, self.cam_key)
 
     def transform(self, results: dict) -> dict:
         """Load ``results[self.key]`` (see the class docstring)."""
@@ -361,7 +204,8 @@ class ProjectLidarDepth(BaseTransform):
     else ``images[<cam>]['lidar2img']``, else ``cam2img @ lidar2cam``. For a
     KITTI info ``lidar2img = P2 @ R0_rect @ Tr_velo_to_cam``. The map has the
     image's size (or the info's ``height`` / ``width`` when no image is
-    loaded); see :func:`project_points` for rounding and filtering.
+    loaded); see :func:`~mono3d_plugins.geometry.depth_raster.points_to_depth_map` for
+    rounding and filtering.
 
     Added keys: ``results[key]`` (float32 (H, W) metres, 0 = no point).
     Removed keys: ``points``, unless ``keep_points`` (a monocular model does
@@ -397,13 +241,7 @@ class ProjectLidarDepth(BaseTransform):
         if cam2img is None or lidar2cam is None:
             raise KeyError(f'{sample_name(results)}: no lidar2img, nor cam2img and lidar2cam, '
                            f'in results or images[{cam!r}]')
-        intrinsic = np.eye(4)
-        cam2img = np.asarray(cam2img, dtype=np.float64)
-        intrinsic[:cam2img.shape[0], :cam2img.shape[1]] = cam2img
-        extrinsic = np.eye(4)
-        lidar2cam = np.asarray(lidar2cam, dtype=np.float64)
-        extrinsic[:lidar2cam.shape[0], :lidar2cam.shape[1]] = lidar2cam
-        return intrinsic @ extrinsic
+        return compose_poses(to_4x4(cam2img), to_4x4(lidar2cam))
 
     def image_size(self, results: dict) -> Tuple[int, int]:
         img = results.get('img')
@@ -429,8 +267,8 @@ class ProjectLidarDepth(BaseTransform):
                            'LoadPointsFromFile (and use a modality with use_lidar=True)')
         xyz = points.coord.numpy() if hasattr(points, 'coord') else np.asarray(points)[:, :3]
         height, width = self.image_size(results)
-        results[self.key], _ = project_points(xyz, self.lidar2img(results), height, width,
-                                              self.min_depth, self.max_depth)
+        results[self.key], _ = points_to_depth_map(xyz, self.lidar2img(results), height,
+                                                    width, self.min_depth, self.max_depth)
         if not self.keep_points:
             results.pop('points')
         return results

@@ -35,7 +35,7 @@ Losses (Sec. 5.4; weights are the reference notes' defaults and all configurable
 * position (1, ramped): ``|| C - C_gt ||_2`` of the gravity centre solved by least squares
   from the predicted 9 keypoints (mapped back to original-image pixels through the inverse
   of ``trans_mat``) given the predicted dims and yaw
-  (:func:`~mono3d_plugins.geometry.keypoints.solve_center_from_keypoints`); differentiable;
+  (:func:`~mono3d_plugins.geometry.keypoint_solver.solve_center_from_keypoints`); differentiable;
 * 3D confidence (1, ramped): BCE of ``prob`` against the *detached* 3D IoU of that solved box
   with its ground truth (``CameraInstance3DBoxes.overlaps``: mmcv's rotated-box ops).
 
@@ -72,14 +72,16 @@ from mmdet3d.utils import InstanceList, OptConfigType
 from mmengine.structures import InstanceData
 from torch import Tensor, nn
 
+from mono3d_plugins.geometry.angles import alpha_to_yaw, wrap_to_pi
+from mono3d_plugins.geometry.intrinsics import cam2img_4x4, sample_name
+from mono3d_plugins.geometry.keypoint_solver import solve_center_from_keypoints
 from mono3d_plugins.geometry.keypoints import (
-    alpha_to_yaw,
+    CENTER_INDEX,
+    NUM_BOX_KEYPOINTS,
     box3d_keypoints,
-    cam2img_4x4,
-    project_points,
-    solve_center_from_keypoints,
-    wrap_to_pi,
+    gravity_to_bottom_center,
 )
+from mono3d_plugins.geometry.projection import project_points
 from mono3d_plugins.ops import PacConv2d
 
 from . import rotation  # noqa: F401  (registers the rotation coders)
@@ -88,9 +90,6 @@ __all__ = ['GAC3DHead', 'HEAD_NAMES', 'KITTI_BASE_DIMS', 'keypoint_depth_weight'
 
 #: The seven branches, in the thesis' order.
 HEAD_NAMES = ('hm', 'wh', 'reg', 'hps', 'rot', 'dim', 'prob')
-NUM_KEYPOINTS = 10
-CENTER_KEYPOINT = 8
-CONTACT_KEYPOINT = 9
 #: KITTI class means (l, h, w) in metres of Pedestrian, Cyclist, Car (mmdet3d's class order).
 KITTI_BASE_DIMS = ((0.84, 1.76, 0.66), (1.76, 1.74, 0.60), (3.88, 1.53, 1.63))
 DEFAULT_ROTATION_CODER = dict(type='MultiBinAlphaCoder')
@@ -210,7 +209,7 @@ class GAC3DHead(BaseMono3DDenseHead):
             self.transfer = nn.Sequential(nn.Conv2d(in_channels, transfer_channels, 1),
                                           nn.ReLU(inplace=True))
             in_channels = transfer_channels
-        out_channels = dict(hm=num_classes, wh=2, reg=2, hps=2 * NUM_KEYPOINTS,
+        out_channels = dict(hm=num_classes, wh=2, reg=2, hps=2 * NUM_BOX_KEYPOINTS,
                             rot=self.rotation_coder.channels, dim=3, prob=1)
         pac_cfg = dict(pac_cfg or {})
         self.branches = nn.ModuleDict({
@@ -290,7 +289,7 @@ class GAC3DHead(BaseMono3DDenseHead):
             if n == 0:
                 continue
             if 'trans_mat' not in meta:
-                raise KeyError(f'GAC3DHead: sample {meta.get("img_path")} has no trans_mat '
+                raise KeyError(f'GAC3DHead: {sample_name(meta)} has no trans_mat '
                                '(put AffineResize in the pipeline)')
             boxes_2d = inst.bboxes.to(device) * ratio
             labels = inst_3d.labels_3d.to(device)
@@ -305,7 +304,7 @@ class GAC3DHead(BaseMono3DDenseHead):
                 gen_gaussian_target(heatmap[b, labels[j]], cells[j].tolist(),
                                     max(0, int(radius)))
             cam2img = cam2img_4x4(meta['cam2img'], n, device=device,
-                                  where=f'GAC3DHead ({meta.get("img_path")})')
+                                  where=f'GAC3DHead: {sample_name(meta)}')
             trans = boxes_2d.new_tensor(meta['trans_mat']).reshape(3, 3)
             points = box3d_keypoints(boxes_3d.tensor[:, :7])
             uv, depth = project_points(points, cam2img)
@@ -344,13 +343,14 @@ class GAC3DHead(BaseMono3DDenseHead):
         ``(N,)`` and a ground guide the centre is the ground-guided one.
         """
         n = cells.shape[0]
-        keypoints = cells[:, None].to(values['hps']) + values['hps'].reshape(n, NUM_KEYPOINTS, 2)
+        keypoints = (cells[:, None].to(values['hps'])
+                     + values['hps'].reshape(n, NUM_BOX_KEYPOINTS, 2))
         keypoints = (keypoints @ inv_trans[:, :2, :2].transpose(1, 2)
                      + inv_trans[:, None, :2, 2])
         alpha = self.rotation_coder.decode(values['rot'])
         dims = self.base_dims.to(values['dim'])[labels] + values['dim']
         dims = dims.clamp(min=0.05)
-        u_center = keypoints[:, CENTER_KEYPOINT, 0]
+        u_center = keypoints[:, CENTER_INDEX, 0]
         # yaw = alpha + ray angle: first from the centre's pixel column alone, then with the
         # depth of that first solution (exact ray with KITTI's translation column)
         yaw = alpha_to_yaw(alpha, u_center, cam2img)
@@ -412,9 +412,7 @@ class GAC3DHead(BaseMono3DDenseHead):
     @staticmethod
     def _aligned_iou3d(decoded: Dict[str, Tensor], gt_boxes: Tensor) -> Tensor:
         """3D IoU ``(N,)`` of each decoded box with its own ground truth (mmcv's ops)."""
-        center = decoded['center']
-        bottom = center + torch.stack([torch.zeros_like(center[:, 0]), decoded['dims'][:, 1] / 2,
-                                       torch.zeros_like(center[:, 0])], dim=-1)
+        bottom = gravity_to_bottom_center(decoded['center'], decoded['dims'])
         pred = torch.cat([bottom, decoded['dims'], decoded['yaw'][:, None]], dim=-1)
         finite = torch.isfinite(pred).all(dim=-1)
         iou = pred.new_zeros(pred.shape[0])
@@ -445,7 +443,7 @@ class GAC3DHead(BaseMono3DDenseHead):
                       for name in HEAD_NAMES if name != 'hm'}
             cells = torch.stack([xs[b], ys[b]], dim=-1).long()
             cam2img = cam2img_4x4(meta['cam2img'], k, dtype=heat.dtype, device=heat.device,
-                                  where=f'GAC3DHead ({meta.get("img_path")})')
+                                  where=f'GAC3DHead: {sample_name(meta)}')
             inv_trans = torch.linalg.inv(heat.new_tensor(meta['trans_mat']).reshape(3, 3))
             inv_trans = inv_trans.expand(k, 3, 3)
             camera_height = None

@@ -1,8 +1,9 @@
 r"""The GAC3D geometric ground-guide module (thesis Sec. 5.5, Figs. 5.18-5.19), used at inference.
 
-The keypoint least squares (:func:`~mono3d_plugins.geometry.keypoints.solve_center_from_keypoints`)
-determines the depth of an object only through the spread of its keypoints, which is
-small and noisy for distant objects. The ground guide adds the flat-ground model
+The keypoint least squares
+(:func:`~mono3d_plugins.geometry.keypoint_solver.solve_center_from_keypoints`) determines
+the depth of an object only through the spread of its keypoints, which is small and noisy
+for distant objects. The ground guide adds the flat-ground model
 (:mod:`mono3d_plugins.geometry.ground_plane`: a level camera ``h_cam`` above the ground,
 the plane ``y = h_cam``) as a prior, a "pseudo-position" of the object (Sec. 5.5.1):
 
@@ -57,26 +58,19 @@ from mmdet3d.registry import TASK_UTILS
 from torch import Tensor
 
 from mono3d_plugins.geometry.ground_plane import camera_height_from_extrinsics, ground_depth_per_row
-from mono3d_plugins.geometry.intrinsics import CameraInputError
-from mono3d_plugins.geometry.keypoints import Cam2Img, solve_center_from_keypoints
+from mono3d_plugins.geometry.intrinsics import Cam2Img, CameraInputError, sample_name
+from mono3d_plugins.geometry.keypoint_solver import solve_center_from_keypoints
+from mono3d_plugins.geometry.keypoints import (
+    CONTACT_INDEX,
+    NUM_BOX_KEYPOINTS,
+    NUM_SOLVER_KEYPOINTS,
+    bottom_to_gravity_center,
+    gravity_to_bottom_center,
+)
 
 __all__ = ['GroundGuide', 'gravity_to_bottom_center']
 
 HEIGHT_SOURCES = ('extrinsics', 'fixed')
-
-
-def gravity_to_bottom_center(centers: Tensor, dims: Tensor) -> Tensor:
-    """Gravity centres ``(N, 3)`` -> mmdet3d bottom centres: ``y + h / 2`` (``dims (l, h, w)``)."""
-    shift = torch.stack([torch.zeros_like(dims[:, 1]), 0.5 * dims[:, 1],
-                         torch.zeros_like(dims[:, 1])], dim=-1)
-    return centers + shift
-
-
-def _sample_name(img_meta: dict) -> str:
-    for key in ('sample_idx', 'img_path', 'img_id'):
-        if img_meta.get(key) is not None:
-            return f'sample {key}={img_meta[key]}'
-    return 'sample (no sample_idx / img_path in its metainfo)'
 
 
 @TASK_UTILS.register_module()
@@ -157,7 +151,7 @@ class GroundGuide:
         """The camera height (m) of one sample from its metainfo (class docstring)."""
         if self.height_source == 'fixed':
             return self.camera_height
-        name = _sample_name(img_meta)
+        name = sample_name(img_meta)
         cam2ego = img_meta.get(self.cam2ego_key)
         lidar2cam = img_meta.get(self.lidar2cam_key)
         if cam2ego is not None:
@@ -221,7 +215,7 @@ class GroundGuide:
         Returns:
             tuple: centres ``(N, 3)`` (gravity centre, camera frame) and ``z_suggest (N,)``.
         """
-        if keypoints_2d.ndim != 3 or tuple(keypoints_2d.shape[1:]) != (10, 2):
+        if keypoints_2d.ndim != 3 or tuple(keypoints_2d.shape[1:]) != (NUM_BOX_KEYPOINTS, 2):
             raise ValueError('GroundGuide.refine: keypoints_2d must be (N, 10, 2) (8 corners, '
                              f'centre, contact point), got {tuple(keypoints_2d.shape)}')
         n = keypoints_2d.shape[0]
@@ -237,16 +231,19 @@ class GroundGuide:
             raise ValueError(f'GroundGuide.refine: camera_height must be a float or have shape '
                              f'(1,) or ({n},), got {tuple(height.shape)}')
         height = height.reshape(-1).expand(n) if height.ndim else height.expand(n)
-        v_contact = keypoints_2d[:, 9, 1]
+        v_contact = keypoints_2d[:, CONTACT_INDEX, 1]
         z_suggest = ground_depth_per_row(v_contact, cam2img, height,
                                          max_depth=self.max_depth)
         lam = self.ridge_weights(v_contact)
         zero = torch.zeros_like(lam)
         ratio = self.depth_prior_ratio
         lam_diag = torch.stack([zero, lam, ratio * lam], dim=-1)
-        theta = torch.stack([zero, (height - 0.5 * dims[:, 1].to(lam)) * lam,
-                             ratio * lam * z_suggest], dim=-1)
-        centers = solve_center_from_keypoints(keypoints_2d[:, :9], dims, yaw, cam2img,
+        # an object standing on the ground y = h_cam: its gravity centre's y
+        ground_y = bottom_to_gravity_center(torch.stack([zero, height, zero], dim=-1),
+                                            dims.to(lam))[:, 1]
+        theta = torch.stack([zero, ground_y * lam, ratio * lam * z_suggest], dim=-1)
+        centers = solve_center_from_keypoints(keypoints_2d[:, :NUM_SOLVER_KEYPOINTS], dims,
+                                              yaw, cam2img,
                                               weights=weights, ridge=(lam_diag, theta),
                                               on_degenerate=self.on_degenerate)
         return centers, z_suggest
@@ -256,7 +253,7 @@ class GroundGuide:
         """:meth:`refine` with ``cam2img`` and the camera height read from one image's meta."""
         cam2img = img_meta.get(self.cam2img_key)
         if cam2img is None:
-            raise CameraInputError(f'GroundGuide: {_sample_name(img_meta)} has no '
+            raise CameraInputError(f'GroundGuide: {sample_name(img_meta)} has no '
                                    f'{self.cam2img_key}')
         return self.refine(keypoints_2d, dims, yaw, cam2img, self.camera_height_for(img_meta))
 

@@ -2,7 +2,7 @@ r"""Observation-angle (alpha) encodings of the GAC3D orientation head (thesis Se
 
 The head regresses the *allocentric* angle ``alpha`` (KITTI's observation angle), which the
 image determines; the egocentric yaw follows from the ray of the object centre
-(``yaw = alpha + atan2(u - c_x, f_x)``, :func:`~mono3d_plugins.geometry.keypoints.alpha_to_yaw`).
+(``yaw = alpha + atan2(u - c_x, f_x)``, :func:`~mono3d_plugins.geometry.angles.alpha_to_yaw`).
 Two codecs, chosen in the config through ``GAC3DHead(rotation_coder=dict(type=...))``:
 
 **Multi-bin** (:class:`MultiBinAlphaCoder`, 8 channels, CenterNet / KM3D): two overlapping
@@ -37,7 +37,7 @@ import torch.nn.functional as F
 from mmdet3d.registry import TASK_UTILS
 from torch import Tensor
 
-from mono3d_plugins.geometry.keypoints import wrap_to_pi
+from mono3d_plugins.geometry.angles import wrap_to_pi
 
 __all__ = ['AxisHeadingAlphaCoder', 'MultiBinAlphaCoder']
 

@@ -42,8 +42,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from .intrinsics import CameraInputError
-from .keypoints import Cam2Img, _camera_entries, _per_leading
+from .intrinsics import Cam2Img, CameraInputError, camera_entries, per_leading
 
 __all__ = ['camera_height_from_extrinsics', 'ground_depth_per_row']
 
@@ -71,9 +70,9 @@ def ground_depth_per_row(rows: Tensor, cam2img: Cam2Img, camera_height: Union[fl
     rows = torch.as_tensor(rows)
     if not rows.is_floating_point():
         rows = rows.float()
-    p = _camera_entries(cam2img, rows, 'ground_depth_per_row')
+    p = camera_entries(cam2img, rows, 'ground_depth_per_row')
     h = torch.as_tensor(camera_height, dtype=rows.dtype, device=rows.device)
-    h = _per_leading(h, rows)
+    h = per_leading(h, rows)
     num = p[..., 1, 1] * h + p[..., 1, 3] - rows * (p[..., 2, 1] * h + p[..., 2, 3])
     den = p[..., 2, 2] * rows - p[..., 1, 2]
     below = den > 0

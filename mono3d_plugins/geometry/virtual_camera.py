@@ -20,12 +20,8 @@ lengths ``(Phi, Phi)``; with the paper's image centre it also moves the
 principal point, ``c' = c + s (c_pp - c)``. Depths are unchanged (the third
 row of the projection is untouched), so 3D boxes are the same in both cameras.
 
-Pixel convention (used by every IPD3D module): continuous image coordinates in
-which pixel ``(i, j)`` (column, row) covers ``[i, i+1) x [j, j+1)`` and its
-centre is ``(i + 0.5, j + 0.5)``; an image of width ``W`` spans ``[0, W]``.
-It is the convention of mmdet's flip (``u -> W - u``), of mmdet3d's
-``RandomFlip3D`` on ``cam2img`` and of ``torch.nn.functional.grid_sample`` with
-``align_corners=False``; a stride-``R`` feature map of it is exactly ``u / R``.
+Pixel convention: the package's one, stated in :mod:`mono3d_plugins.geometry.projection`
+(pixel centres at ``i + 0.5``; an image of width ``W`` spans ``[0, W]``).
 
 ``cam2img`` may be mmdet3d's 3x3 intrinsics or its 3x4 / 4x4 projection
 ``P = K [R | t]`` (KITTI's ``P2``): ``A`` acts on its first three rows and the
@@ -37,16 +33,9 @@ from typing import Optional, Sequence, Tuple, Union
 import numpy as np
 import torch
 
-from .intrinsics import CameraInputError, check_cam2img
+from .intrinsics import CameraInputError, check_cam2img_batch, sample_name
 
 Array = Union[np.ndarray, torch.Tensor]
-
-
-def _sample_name(where: str, batch_shape: Tuple[int, ...], flat_index: int) -> str:
-    if not batch_shape:
-        return where
-    index = np.unravel_index(flat_index, batch_shape)
-    return f'{where}[{", ".join(str(int(i)) for i in index)}]'
 
 
 def _check_scales(scales: np.ndarray, scale_limits: Optional[Sequence[float]],
@@ -63,7 +52,8 @@ def _check_scales(scales: np.ndarray, scale_limits: Optional[Sequence[float]],
         phi = float(np.broadcast_to(virtual_focal, batch_shape).reshape(-1)[i])
         sx, sy = flat[i]
         raise CameraInputError(
-            f'{_sample_name(where, batch_shape, i)}: the virtual-camera scale '
+            f'{sample_name(where, np.unravel_index(i, batch_shape) if batch_shape else None)}: '
+            'the virtual-camera scale '
             f'(s_x, s_y) = ({sx:.4g}, {sy:.4g}) = virtual_focal / (f_x, f_y) with '
             f'virtual_focal = {phi:g}, (f_x, f_y) = ({phi / sx:.6g}, {phi / sy:.6g}) lies '
             f'outside scale_limits [{low}, {high}]; widen scale_limits or change '
@@ -84,11 +74,7 @@ def _check_center(center: np.ndarray, where: str) -> None:
 
 def _virtual_camera_numpy(cam2img, virtual_focal, center, scale_limits, where):
     mat = np.asarray(cam2img, dtype=np.float64)
-    if mat.ndim < 2:
-        raise CameraInputError(f'{where}: cam2img must be (..., 3|4, 3|4), got {mat.shape}')
-    batch_shape = mat.shape[:-2]
-    for i, single in enumerate(mat.reshape(-1, *mat.shape[-2:])):
-        check_cam2img(single, where=_sample_name(where, batch_shape, i))
+    check_cam2img_batch(mat, where=where)
     phi = np.asarray(virtual_focal, dtype=np.float64)
     _check_virtual_focal(phi)
     scales = np.stack(np.broadcast_arrays(phi / mat[..., 0, 0], phi / mat[..., 1, 1]), axis=-1)
@@ -111,19 +97,7 @@ def _virtual_camera_numpy(cam2img, virtual_focal, center, scale_limits, where):
 
 def _virtual_camera_torch(cam2img, virtual_focal, center, scale_limits, where):
     mat = cam2img if cam2img.is_floating_point() else cam2img.to(torch.get_default_dtype())
-    if mat.dim() < 2 or mat.shape[-2:] not in ((3, 3), (3, 4), (4, 4)):
-        raise CameraInputError(
-            f'{where}: cam2img must be (..., 3|4, 3|4), got {tuple(mat.shape)}')
-    batch_shape = tuple(mat.shape[:-2])
-    with torch.no_grad():
-        flat = mat.detach().reshape(-1, *mat.shape[-2:])
-        finite = torch.isfinite(flat).flatten(1).all(dim=1)
-        positive = (flat[:, 0, 0] > 0) & (flat[:, 1, 1] > 0)
-        bad = torch.nonzero(~(finite & positive)).flatten()
-    if bad.numel():
-        i = int(bad[0])
-        # the numpy check raises with the message it gives for that matrix
-        check_cam2img(flat[i].cpu().numpy(), where=_sample_name(where, batch_shape, i))
+    check_cam2img_batch(mat, where=where)
     phi = torch.as_tensor(virtual_focal, dtype=mat.dtype, device=mat.device)
     _check_virtual_focal(phi.detach().cpu().numpy())
     sx = phi / mat[..., 0, 0]

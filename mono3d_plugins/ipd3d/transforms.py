@@ -31,7 +31,8 @@ from mmcv.transforms import BaseTransform
 from mmdet3d.datasets.transforms import Pack3DDetInputs
 from mmdet3d.registry import TRANSFORMS
 
-from mono3d_plugins.geometry.intrinsics import CameraInputError
+from mono3d_plugins.geometry.intrinsics import CameraInputError, sample_name
+from mono3d_plugins.geometry.projection import OPENCV_TO_CONTINUOUS
 from mono3d_plugins.geometry.virtual_camera import virtual_camera, warp_instances_2d
 
 CENTERS = ('principal_point', 'image_center')
@@ -68,13 +69,14 @@ def check_ipd_options(virtual_focal: float, center: str,
 
 
 def warp_image(img: np.ndarray, affine: np.ndarray) -> np.ndarray:
-    """Bilinear warp ``img`` by ``affine`` (continuous pixels, centres at ``i + 0.5``).
+    """Bilinear warp ``img`` by ``affine`` (package pixel convention: centres at ``i + 0.5``).
 
     OpenCV indexes pixel centres at integers, so the matrix it gets is
-    ``S^-1 A S`` with ``S`` the shift by ``+0.5``; outside pixels are zero, the
-    output has the input's size.
+    ``S^-1 A S`` with ``S`` the shift by ``+0.5``
+    (:data:`~mono3d_plugins.geometry.projection.OPENCV_TO_CONTINUOUS`); outside pixels are
+    zero, the output has the input's size.
     """
-    shift = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.5], [0.0, 0.0, 1.0]])
+    shift = OPENCV_TO_CONTINUOUS
     cv_affine = np.linalg.inv(shift) @ affine @ shift
     height, width = img.shape[:2]
     return cv2.warpAffine(img, cv_affine[:2], (width, height), flags=cv2.INTER_LINEAR,
@@ -129,7 +131,7 @@ class VirtualCameraTransform(BaseTransform):
 
     def transform(self, results: dict) -> dict:
         """Apply IPD to one sample's ``results`` (see the class docstring for the keys)."""
-        where = str(results.get('img_path', results.get('sample_idx', 'sample')))
+        where = sample_name(results)
         img = results.get('img')
         if not isinstance(img, np.ndarray):
             raise TypeError(f'{where}: VirtualCameraTransform needs results["img"] as one '

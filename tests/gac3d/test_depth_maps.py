@@ -15,7 +15,7 @@ from mmengine.dataset import pseudo_collate
 
 import mono3d_plugins.gac3d.depth_maps  # noqa: F401  (registers the transforms)
 from mono3d_plugins.datasets import write_kitti_mono3d_infos
-from mono3d_plugins.gac3d.depth_maps import project_points, warp_depth
+from mono3d_plugins.geometry.depth_raster import points_to_depth_map, warp_depth
 from mono3d_plugins.synthetic import PRESETS, dataset_cfg, generate
 
 ANNS = dict(type='LoadAnnotations3D', with_bbox=True, with_label=True, with_bbox_3d=True,
@@ -140,7 +140,8 @@ def test_depth_prefix_forms(tmp_path):
 def test_load_depth_map_errors_name_sample_and_file(tmp_path):
     load = TRANSFORMS.build(dict(type='LoadDepthMap'))
     missing = tmp_path / 'depth' / 'cam_a' / 'nope.png'
-    with pytest.raises(FileNotFoundError, match=r'sample 3 \(.*000003\.png\).*nope\.png'):
+    with pytest.raises(FileNotFoundError,
+                       match=r"sample_idx=3, img_path='.*000003\.png'.*nope\.png"):
         load(hand_results(tmp_path, depth_map='nope.png'))
     assert not missing.exists()
 
@@ -229,7 +230,7 @@ def test_project_points_matrix_fallbacks_and_filters():
         transform(dict(copy.deepcopy(base), lidar2img=cam2img @ lidar2cam, trans_mat=np.eye(3)))
     with pytest.raises(KeyError, match='LoadPointsFromFile'):
         transform(dict(img=base['img'], images=base['images'], lidar2img=cam2img))
-    depth, pixels = project_points(points, cam2img @ lidar2cam, 60, 80)
+    depth, pixels = points_to_depth_map(points, cam2img @ lidar2cam, 60, 80)
     assert len(pixels) == 4 and depth[30, 40] == 10.0   # no max_depth: the 90 m point is
     assert (depth > 0).sum() == 2                        # kept, and loses to the 10 m one
 

@@ -8,11 +8,9 @@ from mmdet3d.registry import TASK_UTILS
 
 from mono3d_plugins.gac3d.ground_guide import GroundGuide, gravity_to_bottom_center
 from mono3d_plugins.geometry.intrinsics import CameraInputError
-from mono3d_plugins.geometry.keypoints import (
-    box3d_keypoints,
-    project_points,
-    solve_center_from_keypoints,
-)
+from mono3d_plugins.geometry.keypoint_solver import solve_center_from_keypoints
+from mono3d_plugins.geometry.keypoints import box3d_keypoints
+from mono3d_plugins.geometry.projection import project_points
 
 # KITTI-like synthetic camera: P2 of KITTI 000000 (translation column included).
 P2 = torch.tensor([[707.0493, 0.0, 604.0814, 45.75831],

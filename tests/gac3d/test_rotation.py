@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from mono3d_plugins.gac3d.rotation import AxisHeadingAlphaCoder, MultiBinAlphaCoder
-from mono3d_plugins.geometry.keypoints import wrap_to_pi
+from mono3d_plugins.geometry.angles import wrap_to_pi
 
 ANGLES = torch.linspace(-math.pi, math.pi, 721)[:-1]
 

@@ -6,7 +6,7 @@ import torch
 
 from mono3d_plugins.geometry.ground_plane import camera_height_from_extrinsics, ground_depth_per_row
 from mono3d_plugins.geometry.intrinsics import CameraInputError
-from mono3d_plugins.geometry.keypoints import project_points
+from mono3d_plugins.geometry.projection import project_points
 
 P2 = [[707.0493, 0.0, 604.0814, 45.75831],
       [0.0, 707.0493, 180.5066, -0.3454157],

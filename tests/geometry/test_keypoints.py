@@ -5,18 +5,14 @@ import pytest
 import torch
 from mmdet3d.structures import CameraInstance3DBoxes
 
-from mono3d_plugins.geometry.intrinsics import CameraInputError
-from mono3d_plugins.geometry.keypoints import (
+from mono3d_plugins.geometry.angles import alpha_to_yaw, wrap_to_pi, yaw_to_alpha
+from mono3d_plugins.geometry.intrinsics import CameraInputError, cam2img_4x4
+from mono3d_plugins.geometry.keypoint_solver import (
     DegenerateKeypointsError,
-    alpha_to_yaw,
-    box3d_keypoints,
-    cam2img_4x4,
-    keypoint_offsets,
-    project_points,
     solve_center_from_keypoints,
-    wrap_to_pi,
-    yaw_to_alpha,
 )
+from mono3d_plugins.geometry.keypoints import box3d_keypoints, keypoint_offsets
+from mono3d_plugins.geometry.projection import project_points
 
 # KITTI 000000 P2 (3x4): the last column is (f_x t_x, f_y t_y, t_z).
 P2 = [[707.0493, 0.0, 604.0814, 45.75831],
@@ -232,7 +228,7 @@ def test_ridge_diagonals_of_three_objects_are_not_one_matrix():
 
 
 def test_solve_rows_are_normalised_image_coordinates():
-    from mono3d_plugins.geometry.keypoints import keypoint_system
+    from mono3d_plugins.geometry.keypoint_solver import keypoint_system
     boxes = random_boxes(2, seed=5)
     uv, _ = project_points(box3d_keypoints(boxes), K)
     a, _ = keypoint_system(uv[:, :9], boxes[:, 3:6], boxes[:, 6], K)
@@ -358,3 +354,16 @@ def test_kitti_label_alpha_matches_ray_of_reference_frame(upstream_testdata):
     u = project_points(center[:, None], cam)[0][:, 0, 0]
     alpha = yaw_to_alpha(box[:, 6], u, cam, depth=center[:, 2])
     assert alpha.item() == pytest.approx(inst['alpha'], abs=0.01)  # labels have 2 decimals
+
+
+def test_gravity_and_bottom_centre_are_one_shift_matching_mmdet3d():
+    from mono3d_plugins.geometry.keypoints import (
+        CENTER_INDEX,
+        bottom_to_gravity_center,
+        gravity_to_bottom_center,
+    )
+    boxes = random_boxes(6, seed=11, dtype=torch.float32)  # mmdet3d boxes are float32
+    gravity = bottom_to_gravity_center(boxes[:, :3], boxes[:, 3:6])
+    assert torch.equal(gravity, CameraInstance3DBoxes(boxes).gravity_center)
+    torch.testing.assert_close(box3d_keypoints(boxes)[:, CENTER_INDEX], gravity)
+    torch.testing.assert_close(gravity_to_bottom_center(gravity, boxes[:, 3:6]), boxes[:, :3])
