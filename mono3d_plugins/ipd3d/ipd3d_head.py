@@ -54,14 +54,16 @@ clamped to [1e-4, 1 - 1e-4]); regression ``(B, G * C, H, W)`` with, per group,
 ``[depth offset, dx, dy, dims offsets (sigmoid - 0.5) x3, (sin, cos) normalised,
 o (raw logit)]``.
 
-Inference. Peaks and top-k as upstream (``test_cfg`` keys ``topK``,
+Inference. Peaks and top-k as upstream (``test_cfg`` keys ``topk``,
 ``local_maximum_kernel`` are honoured, defaults 100 / 3 as upstream's hard-coded
-values); a peak is kept when its *classification* score exceeds
+values; ``topk`` is spelled as in ``GAC3DHead``, the older ``topK`` is a deprecated
+alias); a peak is kept when its *classification* score exceeds
 ``test_cfg.score_thr`` (default upstream's 0.25) and its reported score is then
 fused with ``m``. The threshold is on ``score_cls`` because eq. (4) only sees the
 ratios of the ``m_i``: the common level of ``m`` is not fixed by training, and a
 threshold on the fused score would drop a level-dependent share of detections.
 """
+import warnings
 from typing import List, Optional, Sequence, Tuple
 
 import torch
@@ -77,6 +79,8 @@ from mmdet3d.utils import ConfigType, InstanceList, OptConfigType, OptInstanceLi
 from mmengine.structures import InstanceData
 from torch import Tensor
 from torch.nn import functional as F
+
+from mono3d_plugins.geometry.keypoints import gravity_to_bottom_center
 
 from .orc_loss import ORCLoss  # noqa: F401  (registers the default loss_orc)
 
@@ -151,6 +155,20 @@ def resolve_class_groups(class_groups: Optional[Sequence[Sequence[str]]],
     return groups
 
 
+def resolve_topk_alias(test_cfg: OptConfigType) -> OptConfigType:
+    """``test_cfg`` with the deprecated key ``topK`` renamed ``topk`` (with a warning).
+
+    ``topk`` wins when both are given; a config without ``topK`` is returned as it is.
+    """
+    if not test_cfg or 'topK' not in test_cfg:
+        return test_cfg
+    warnings.warn("IPD3DHead: test_cfg key 'topK' is deprecated, use 'topk' (the spelling of "
+                  'GAC3DHead)', DeprecationWarning, stacklevel=3)
+    cfg = {key: value for key, value in test_cfg.items() if key != 'topK'}
+    cfg.setdefault('topk', test_cfg['topK'])
+    return cfg
+
+
 @MODELS.register_module()
 class IPD3DHead(SMOKEMono3DHead):
     """SMOKE head with IPD3D's ORC branch, enlarged positives and class groups.
@@ -219,6 +237,7 @@ class IPD3DHead(SMOKEMono3DHead):
         self.loss_orc = MODELS.build(loss_orc or dict(type='ORCLoss')) if use_orc else None
         self.gaussian_radius_scale = float(gaussian_radius_scale)
         self.min_radius = int(min_radius)
+        self.test_cfg = resolve_topk_alias(self.test_cfg)
         label_to_group = torch.empty(num_classes, dtype=torch.long)
         for g, labels in enumerate(groups):
             label_to_group[labels] = g
@@ -330,7 +349,7 @@ class IPD3DHead(SMOKEMono3DHead):
             regression, centers_2d, labels_3d, cam2imgs, trans_mats, gt_locations)
         locations, dimensions = locations[indices], dimensions[indices]
         orientations, gt_locations = orientations[indices], gt_locations[indices]
-        locations[:, 1] += dimensions[:, 1] / 2  # upstream: bottom centre, predicted height
+        locations = gravity_to_bottom_center(locations, dimensions)  # upstream: predicted h
         encode = self.bbox_coder.encode
         preds = dict(ori=encode(gt_locations, gt_dimensions, orientations, batch_img_metas),
                      dim=encode(gt_locations, dimensions, gt_orientations, batch_img_metas),
@@ -443,7 +462,7 @@ class IPD3DHead(SMOKEMono3DHead):
         cam2imgs, trans_mats = self._cam_matrices(batch_img_metas, cls_scores[0])
         bboxes, scores, labels, conf = self._decode_heatmap(
             cls_scores[0], bbox_preds[0], batch_img_metas, cam2imgs, trans_mats,
-            topk=cfg.get('topK', 100), kernel=cfg.get('local_maximum_kernel', 3))
+            topk=cfg.get('topk', 100), kernel=cfg.get('local_maximum_kernel', 3))
         fused = scores * conf if self.use_orc and self.orc_score else scores
         results = []
         for i, meta in enumerate(batch_img_metas):

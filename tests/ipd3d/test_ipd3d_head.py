@@ -409,3 +409,20 @@ def test_upstream_pipeline_on_real_nuscenes_camera(upstream_testdata, tmp_path, 
     with torch.no_grad():
         pred = head.predict(x, samples)[0]
     assert len(pred.scores_3d) > 0 and (pred.scores_3d <= 1).all()
+
+
+def test_topk_is_the_option_name_and_topK_a_deprecated_alias(smoke_cfg):
+    cfg = dict(smoke_cfg, type='IPD3DHead', class_groups=None)
+    head = perturb(MODELS.build(dict(cfg, test_cfg=dict(topk=3, score_thr=0.0))))
+    with pytest.warns(DeprecationWarning, match="'topK' is deprecated, use 'topk'"):
+        old = MODELS.build(dict(cfg, test_cfg=dict(topK=3, score_thr=0.0)))
+    assert old.test_cfg == dict(topk=3, score_thr=0.0)
+    old.load_state_dict(head.state_dict())
+    samples = kitti_batch()
+    x = (features(3), )
+    with torch.no_grad():
+        preds, preds_old = head.predict(x, samples), old.predict(x, samples)
+    assert [len(p.scores_3d) for p in preds] == [3, 3, 3]  # score_thr 0: exactly topk peaks
+    for p, q in zip(preds, preds_old):
+        torch.testing.assert_close(p.bboxes_3d.tensor, q.bboxes_3d.tensor)
+        torch.testing.assert_close(p.scores_3d, q.scores_3d)
