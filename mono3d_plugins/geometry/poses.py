@@ -11,6 +11,10 @@ rigid transform is exact without a matrix inverse (:func:`invert_pose`):
 
     T^-1 = [[R^T, -R^T t], [0, 1]].
 
+E.g. PRT's ego-motion compensation (Jing et al., Eq. 6) of points of frame ``t - j`` into
+frame ``t``, ``P' = H_t^-1 H_{t-j} P`` with ``H`` the ego -> global poses, is
+``transform_points(compose_poses(invert_pose(H_t), H_tj), P)``.
+
 Every function takes numpy arrays (float64 out) or torch tensors (dtype / device kept,
 differentiable) with any leading batch shape ``(...)``, broadcast between arguments, and a
 ``(..., 3, 4)`` pose stands for its padded ``(..., 4, 4)`` form.

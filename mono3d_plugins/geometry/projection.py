@@ -154,6 +154,10 @@ def pixel_centers(height: int, width: int, *, dtype: torch.dtype = torch.float32
 def depth_to_points(depth: Tensor, cam2img: Cam2Img) -> Tuple[Tensor, Tensor]:
     """Back-project depth maps at their pixel centres to camera-frame points (pseudo-LiDAR).
 
+    PRT (Jing et al., Eq. 3) for a 3x3 ``K``: ``z = d(u, v)``, ``x = (u - c_x) z / f_x``,
+    ``y = (v - c_y) z / f_y``, at ``(u, v) = (i + 0.5, j + 0.5)``; a 3x4 / 4x4 ``P`` is
+    inverted exactly (:func:`pixels_to_points`, ``d`` = the projective depth ``w``).
+
     Args:
         depth: ``(B, H, W)`` (or ``(H, W)``) depth ``w`` per pixel (camera ``z`` for a 3x3
             ``K``), metres; non-finite or ``<= 0`` values are invalid.
