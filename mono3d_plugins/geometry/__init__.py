@@ -45,14 +45,14 @@ from .projection import (
     points_to_pixels,
     project_points,
 )
-from .virtual_camera import apply_affine, virtual_camera, warp_instances_2d
+from .virtual_camera import apply_affine, input_frame, virtual_camera, warp_instances_2d
 
 __all__ = ['CENTER_INDEX', 'CONTACT_INDEX', 'CameraInputError', 'DegenerateKeypointsError',
            'NUM_BOX_KEYPOINTS', 'alpha_to_yaw', 'apply_affine', 'bottom_to_gravity_center',
            'box3d_keypoints', 'cam2img_4x4', 'camera_height_from_extrinsics', 'check_cam2img',
            'check_cam2img_batch', 'check_pose', 'compose_poses', 'depth_to_points',
-           'gravity_to_bottom_center', 'ground_depth_per_row', 'invert_pose', 'pixel_centers',
-           'pixels_to_points', 'points_to_depth_map', 'points_to_pixels', 'project_points',
-           'sample_name', 'solve_center_from_keypoints', 'splat_depth', 'to_4x4',
-           'transform_points', 'virtual_camera', 'warp_depth', 'warp_instances_2d',
-           'wrap_to_pi', 'yaw_to_alpha']
+           'gravity_to_bottom_center', 'ground_depth_per_row', 'input_frame', 'invert_pose',
+           'pixel_centers', 'pixels_to_points', 'points_to_depth_map', 'points_to_pixels',
+           'project_points', 'sample_name', 'solve_center_from_keypoints', 'splat_depth', 'to_4x4',
+           'transform_points', 'virtual_camera', 'warp_depth', 'warp_instances_2d', 'wrap_to_pi',
+           'yaw_to_alpha']

@@ -221,9 +221,6 @@ def warp_instances_2d(affine: Array, img_shape: Sequence[int], bboxes: Optional[
     return new_bboxes, new_centers, keep
 
 
-__all__ = ['apply_affine', 'virtual_camera', 'warp_instances_2d']
-
-
 def input_frame(trans_mat: Optional[Array], input_shape: Sequence[int],
                 feat_size: Sequence[int]) -> np.ndarray:
     """``T_in``: the ``cam2img`` frame -> network-input pixels, ``T_in = D_0^-1 T_0``.
@@ -256,4 +253,4 @@ def input_frame(trans_mat: Optional[Array], input_shape: Sequence[int],
     return np.diag([in_w / feat_w, in_h / feat_h, 1.0]) @ trans_mat
 
 
-__all__ += ['input_frame']
+__all__ = ['apply_affine', 'input_frame', 'virtual_camera', 'warp_instances_2d']

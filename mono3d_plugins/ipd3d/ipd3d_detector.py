@@ -64,9 +64,10 @@ from mmdet3d.utils import ConfigType, OptConfigType, OptMultiConfig
 from mmengine.structures import InstanceData
 from torch import Tensor
 
+from mono3d_plugins.geometry.intrinsics import sample_name
 from mono3d_plugins.geometry.virtual_camera import apply_affine, input_frame
 
-from .ipd_neck import IPDNeckOutput, network_input_shape, sample_label
+from .ipd_neck import IPDNeckOutput, network_input_shape
 
 
 @MODELS.register_module()
@@ -191,7 +192,7 @@ class IPD3D(SingleStageMono3DDetector):
                 if meta.get('ipd_affine') is None or 'bboxes' not in result:
                     continue
                 to_input = input_frame(meta.get('trans_mat'),
-                                       network_input_shape(meta, sample_label(i, meta)),
+                                       network_input_shape(meta, sample_name(meta, i)),
                                        feat_size)
                 result.bboxes = self._to_real_pixels(
                     result.bboxes, np.asarray(meta['ipd_affine'], dtype=np.float64), to_input)

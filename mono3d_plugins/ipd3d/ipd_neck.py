@@ -76,7 +76,7 @@ from mmdet3d.structures import Det3DDataSample
 from mmengine.model import BaseModule
 from torch import Tensor
 
-from mono3d_plugins.geometry.intrinsics import CameraInputError
+from mono3d_plugins.geometry.intrinsics import CameraInputError, sample_name
 from mono3d_plugins.geometry.virtual_camera import (
     input_frame,
     virtual_camera,
@@ -112,12 +112,6 @@ class _SamplePlan(NamedTuple):
     cam2img: np.ndarray
     input_affine: np.ndarray
     feature_affines: List[np.ndarray]
-
-
-def sample_label(index: int, metainfo: dict) -> str:
-    """``'batch sample 3 (path/to/img.png)'``: how errors name a sample."""
-    where = metainfo.get('img_path', metainfo.get('sample_idx'))
-    return f'batch sample {index}' + (f' ({where})' if where is not None else '')
 
 
 def network_input_shape(metainfo: dict, where: str) -> Tuple[int, int]:
@@ -238,7 +232,7 @@ class IPDNeck(BaseModule):
     def _plan(self, index: int, sample: Det3DDataSample,
               sizes: List[Tuple[int, int]]) -> _SamplePlan:
         meta = sample.metainfo
-        where = sample_label(index, meta)
+        where = sample_name(meta, index)
         if meta.get('cam2img') is None:
             raise CameraInputError(f'{where}: metainfo has no cam2img (IPD needs the '
                                    'intrinsics of every sample)')
