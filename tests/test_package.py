@@ -80,6 +80,19 @@ def test_quickstart_config_inherits_upstream_smoke():
     assert cfg.val_evaluator.type == 'KittiMetric'
 
 
+def test_cpu_model_base_is_the_quickstart_and_ipd3d_cpu_model():
+    """`_base_/models/smoke_res18-ctneck.py` is the CPU SMOKE model of the IPD3D CPU configs
+    (which inherit it) and of the quickstart (which inherits upstream SMOKE's KITTI config,
+    whose `model` mmengine would not let a second base define): the two must not drift."""
+    base = Config.fromfile(str(package_config('_base_/models/smoke_res18-ctneck.py'))).model
+    ipd3d_cpu = Config.fromfile(str(package_config(
+        'IPD3D/smoke_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py'))).model
+    assert base == ipd3d_cpu == Config.fromfile(QUICKSTART).model
+    assert base.type == 'SMOKEMono3D' and base.backbone.depth == 18
+    assert base.neck.type == 'mmdet.CTResNetNeck' and base.neck.use_dcn is False
+    assert base.bbox_head.in_channels == base.neck.num_deconv_filters[-1] == 64
+
+
 def test_wheel_ships_configs(tmp_path):
     out = subprocess.run([sys.executable, '-m', 'pip', 'wheel', '--no-deps',
                           '--no-build-isolation', '-q', '-w', str(tmp_path), str(ROOT)],
@@ -88,6 +101,7 @@ def test_wheel_ships_configs(tmp_path):
     wheel = next(tmp_path.glob('mono3d_plugins-*.whl'))
     names = zipfile.ZipFile(wheel).namelist()
     for cfg in ('mono3d_plugins/.mim/configs/_base_/datasets/synthetic-kitti-mono3d.py',
+                'mono3d_plugins/.mim/configs/_base_/models/smoke_res18-ctneck.py',
                 'mono3d_plugins/.mim/configs/quickstart/'
                 'smoke_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py'):
         assert cfg in names

@@ -44,15 +44,17 @@
 # (AP / ATE / ASE / AOE for the "Front & Side" and "Rear" cameras, Table III).
 _base_ = ['mmdet3d::_base_/datasets/nus-mono3d.py', 'mmdet3d::_base_/default_runtime.py']
 custom_imports = dict(imports=['mono3d_plugins'], allow_failed_imports=False)
+# The package's constants, imported as modules: mmengine drops modules from a config's
+# variables (a name bound to a value would become a config key). Imports must follow
+# `_base_`, which makes mmengine read this file as an old-style config; while it runs the
+# file, mmengine binds `_base_` to the merged bases (`_base_.class_names` below).
+from mono3d_plugins import ipd3d  # noqa: E402
+from mono3d_plugins.evaluation import camera_group_metric  # noqa: E402
 
 data_root = 'data/nuscenes/'
-class_names = [
-    'car', 'truck', 'trailer', 'bus', 'construction_vehicle', 'bicycle', 'motorcycle',
-    'pedestrian', 'traffic_cone', 'barrier'
-]
-# CBGS' six groups (mono3d_plugins.ipd3d.NUSCENES_CLASS_GROUPS)
-class_groups = [['car'], ['truck', 'construction_vehicle'], ['bus', 'trailer'], ['barrier'],
-                ['motorcycle', 'bicycle'], ['pedestrian', 'traffic_cone']]
+class_names = _base_.class_names  # the 10 nuScenes detection classes, upstream's order
+# CBGS' six groups
+class_groups = [list(group) for group in ipd3d.NUSCENES_CLASS_GROUPS]
 virtual_focal = 1000.0  # Phi (Sec. IV-B c), original-image pixels
 img_scale = (896, 512)
 
@@ -143,10 +145,8 @@ val_evaluator = [
     dict(type='NuScenesMetric', data_root=data_root,
          ann_file=data_root + 'nuscenes_infos_val.pkl', metric='bbox',
          backend_args=backend_args),
-    dict(type='CameraGroupMetric',
-         class_range=dict(car=50., truck=50., bus=50., trailer=50.,
-                          construction_vehicle=50., pedestrian=40., motorcycle=40.,
-                          bicycle=40., traffic_cone=30., barrier=30.)),
+    # the devkit's detection ranges
+    dict(type='CameraGroupMetric', class_range=dict(camera_group_metric.NUSCENES_CLASS_RANGE)),
 ]
 test_evaluator = val_evaluator
 

@@ -18,10 +18,7 @@
 # for the others.
 _base_ = ['./ipd3d_hourglass104_8xb4-24e_nus-mono3d.py']
 
-nus_classes = [
-    'car', 'truck', 'trailer', 'bus', 'construction_vehicle', 'bicycle', 'motorcycle',
-    'pedestrian', 'traffic_cone', 'barrier'
-]
+nus_classes = _base_.class_names  # the training config's 10 nuScenes classes
 kitti_classes = ['Pedestrian', 'Cyclist', 'Car']
 zero_shot_classes = dict(car='Car', pedestrian='Pedestrian', bicycle='Cyclist')
 nus_input_focal = 1000.0 * 896 / 1600

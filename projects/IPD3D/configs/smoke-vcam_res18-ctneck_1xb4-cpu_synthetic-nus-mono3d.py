@@ -8,25 +8,10 @@ _base_ = ['./smoke_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py']
 
 virtual_camera = dict(type='VirtualCameraTransform', virtual_focal=1000.0,
                       center='image_center')
-backend_args = None
-img_scale = (512, 288)
-train_pipeline = [
-    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
-    dict(type='LoadAnnotations3D', with_bbox=True, with_label=True, with_attr_label=False,
-         with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True),
-    virtual_camera,
-    dict(type='RandomFlip3D', flip_ratio_bev_horizontal=0.5),
-    dict(type='AffineResize', img_scale=img_scale, down_ratio=4),
-    dict(type='Pack3DDetInputs',
-         keys=['img', 'gt_bboxes', 'gt_bboxes_labels', 'gt_bboxes_3d', 'gt_labels_3d',
-               'centers_2d', 'depths']),
-]
-test_pipeline = [
-    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
-    virtual_camera,
-    dict(type='AffineResize', img_scale=img_scale, down_ratio=4),
-    dict(type='Pack3DDetInputs', keys=['img']),
-]
+# the baseline's pipelines with the virtual camera right after loading, before flip and
+# resize (mmengine binds `_base_` to the base config while it runs this file)
+train_pipeline = [*_base_.train_pipeline[:2], virtual_camera, *_base_.train_pipeline[2:]]
+test_pipeline = [*_base_.test_pipeline[:1], virtual_camera, *_base_.test_pipeline[1:]]
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 val_dataloader = dict(dataset=dict(pipeline=test_pipeline))
 test_dataloader = dict(dataset=dict(datasets=[dict(pipeline=test_pipeline),

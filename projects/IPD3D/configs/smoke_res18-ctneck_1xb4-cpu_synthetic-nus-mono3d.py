@@ -1,7 +1,8 @@
 # CPU-sized baseline for the cross-camera experiments (IPD3D Fig. 1 / Table III in
 # miniature): upstream SMOKE (SMOKEMono3D + SMOKEMono3DHead + SMOKECoder with its KITTI
 # priors, which the synthetic KITTI-class sizes follow), ResNet-18 + mmdet's CenterNet
-# deconvolution neck without DCN (mmcv's CPU DCN is very slow), 512 x 288 input, trained
+# deconvolution neck without DCN (the package's CPU model base
+# `mono3d_plugins::_base_/models/smoke_res18-ctneck.py`), 512 x 288 input, trained
 # on the synthetic world's nuScenes FRONT camera (1600 x 900, f = 1266 px) and tested on
 # the front and the REAR camera (1600 x 900, f = 809 px), whose focal length it never saw.
 # `./ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py` is this config + IPD only.
@@ -13,7 +14,8 @@
 # Validation: front camera, KittiMetric + CameraGroupMetric. Test (tools/test.py): front
 # and rear val images together, CameraGroupMetric per camera (AP, ATE / ASE / AOE, depth
 # errors).
-_base_ = ['mmdet3d::_base_/models/smoke.py', 'mmdet3d::_base_/default_runtime.py']
+_base_ = ['mono3d_plugins::_base_/models/smoke_res18-ctneck.py',
+          'mmdet3d::_base_/default_runtime.py']
 custom_imports = dict(imports=['mono3d_plugins'], allow_failed_imports=False)
 
 data_root = '{{$MONO3D_SYNTH_ROOT:data/synthetic/}}'
@@ -22,27 +24,6 @@ metainfo = dict(classes=class_names)
 input_modality = dict(use_lidar=False, use_camera=True)
 camera_groups = dict(front=['nus_front'], rear=['nus_rear'])
 img_scale = (512, 288)
-
-model = dict(
-    backbone=dict(
-        _delete_=True,
-        type='mmdet.ResNet',
-        depth=18,
-        num_stages=4,
-        out_indices=(3, ),
-        norm_cfg=dict(type='BN', requires_grad=True),
-        norm_eval=False,
-        style='pytorch',
-        init_cfg=None),
-    neck=dict(
-        _delete_=True,
-        type='mmdet.CTResNetNeck',
-        in_channels=512,
-        num_deconv_filters=(128, 64, 64),
-        num_deconv_kernels=(4, 4, 4),
-        use_dcn=False),
-    bbox_head=dict(in_channels=64, feat_channels=64, cls_branch=(128, ),
-                   reg_branch=((128, ), )))
 
 backend_args = None
 train_pipeline = [
