@@ -15,8 +15,11 @@ and returns
 Every camera of ``cam_instances`` is used unless ``cam_key`` names some; an
 object seen by two cameras counts once per camera, as monocular training sees
 it. :func:`smoke_coder_config` prints the result as a config snippet; the
-console tool is :mod:`mono3d_plugins.cli.ipd3d_priors`.
+console tool is :mod:`mono3d_plugins.cli.ipd3d_priors`, whose ``--json`` file
+:func:`smoke_coder_from_file` turns into a config's ``bbox_coder`` (the IPD3D
+nuScenes configs read their priors that way and refuse to parse without them).
 """
+import json
 import os
 from typing import Dict, List, Optional, Sequence, Union
 
@@ -133,3 +136,51 @@ def smoke_coder_config(priors: dict, decimals: int = 2, code_size: int = 7) -> s
         lines.append(f'        {fmt(dims)},  # {name}; boxes: {n}')
     lines += ['    ),', f'    code_size={code_size})']
     return '\n'.join(lines) + '\n'
+
+
+def smoke_coder_from_file(path: PathLike, classes: Sequence[str], code_size: int = 7) -> dict:
+    """``dict(type='SMOKECoder', ...)`` with the priors of a ``mono3d-ipd3d-priors --json`` file.
+
+    For configs (``bbox_coder=smoke_coder_from_file(path, class_names)``): a
+    config that trains on real data gets its priors from that data's training
+    infos, and cannot be parsed with missing or mismatched ones.
+
+    Args:
+        path: the JSON written by :func:`compute_smoke_priors` (the CLI's ``--json``).
+        classes: the head's class names in label order; the file must list the
+            same classes in the same order (``base_dims[label]`` is looked up by label).
+        code_size (int): ``SMOKECoder.code_size``.
+
+    Returns:
+        dict: ``type``, ``base_depth`` (mean, std), ``base_dims`` ((l, h, w) per
+        class, in the order of ``classes``) and ``code_size``.
+
+    Raises:
+        FileNotFoundError: no file at ``path``; the message gives the command
+            that writes it.
+        ValueError: other classes or another order, or unusable values (not
+            finite, non-positive sizes, depth std <= 0).
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(
+            f'SMOKE priors file {path!r} does not exist. Compute the priors from the training '
+            'infos first:\n    mono3d-ipd3d-priors <infos_train.pkl> --classes '
+            + ' '.join(classes) + f' --json {path}')
+    with open(path, encoding='utf-8') as f:
+        priors = json.load(f)
+    if list(priors.get('classes', ())) != list(classes):
+        raise ValueError(f'{path}: priors for classes {priors.get("classes")}, but the head '
+                         f'predicts {list(classes)} (labels in this order)')
+    base_depth = np.asarray(priors.get('base_depth', ()), dtype=np.float64)
+    base_dims = np.asarray(priors.get('base_dims', ()), dtype=np.float64)
+    if base_depth.shape != (2, ) or not np.isfinite(base_depth).all() or base_depth[1] <= 0:
+        raise ValueError(f'{path}: base_depth must be a finite (mean, std > 0), got '
+                         f'{priors.get("base_depth")}')
+    if (base_dims.shape != (len(classes), 3) or not np.isfinite(base_dims).all()
+            or (base_dims <= 0).any()):
+        raise ValueError(f'{path}: base_dims must be {len(classes)} positive finite (l, h, w), '
+                         f'got {priors.get("base_dims")}')
+    return dict(type='SMOKECoder', base_depth=tuple(base_depth.tolist()),
+                base_dims=tuple(tuple(dims) for dims in base_dims.tolist()),
+                code_size=code_size)

@@ -1,20 +1,25 @@
 """projects/IPD3D/configs: every config parses and builds; the settings are the paper's."""
+import json
 import os
 import os.path as osp
 import re
 from pathlib import Path
 
 import mmdet3d
+import numpy as np
 import pytest
 import torch
 import yaml
 from mmdet3d.registry import MODELS
+from mmdet3d.structures import Det3DDataSample
 from mmengine.config import Config
 
 import mono3d_plugins
+from mono3d_plugins.cli.ipd3d_priors import main as priors_main
 from mono3d_plugins.cli.mm_tools import package_config
 from mono3d_plugins.ipd3d import NUSCENES_CLASS_GROUPS
 from mono3d_plugins.ipd3d.ipd3d_head import SMOKE_HEAD_DEFAULTS
+from mono3d_plugins.ipd3d.priors import smoke_coder_from_file
 
 from .test_ipd3d_detector import fixed_prediction_detector
 
@@ -39,6 +44,40 @@ UPSTREAM = Path(osp.dirname(mmdet3d.__file__)) / '.mim' / 'configs'
 # IPD3DHead options beyond upstream SMOKEMono3DHead's arguments
 IPD3D_HEAD_KEYS = ('class_names', 'class_groups', 'use_orc', 'orc_score', 'loss_orc',
                    'gaussian_radius_scale', 'min_radius')
+
+
+NUSCENES_PAPER_CONFIGS = [MAIN, DLA_NUS, ZERO_SHOT, *LADDER]
+
+
+def nuscenes_like_infos():
+    """Eleven camera boxes of the ten nuScenes classes (class i: depth 10 + 2 i, dims
+    (1 + i, 1.5, 0.5 + 0.1 i); a second car at 40 m of dims (3, 1.7, 0.9)), two cameras."""
+    categories = {name: label for label, name in enumerate(NUS_CLASSES)}
+
+    def box(label, z, lhw):
+        return dict(bbox_label=label, bbox_label_3d=label, bbox_3d=[0.5, 1.0, z, *lhw, 0.0])
+
+    front = [box(i, 10.0 + 2 * i, (1.0 + i, 1.5, 0.5 + 0.1 * i)) for i in range(10)]
+    back = [box(0, 40.0, (3.0, 1.7, 0.9))]
+    return dict(metainfo=dict(categories=categories),
+                data_list=[dict(cam_instances=dict(CAM_FRONT=front, CAM_BACK=back))])
+
+
+@pytest.fixture(scope='module')
+def priors_file(tmp_path_factory):
+    """The documented step: `mono3d-ipd3d-priors <infos> --classes ... --json <file>`."""
+    root = tmp_path_factory.mktemp('ipd3d_priors')
+    infos = root / 'nuscenes_infos_train.json'
+    infos.write_text(json.dumps(nuscenes_like_infos()))
+    out = root / 'ipd3d_smoke_priors_train.json'
+    assert priors_main([str(infos), '--classes', *NUS_CLASSES, '--json', str(out)]) == 0
+    return out
+
+
+@pytest.fixture(autouse=True)
+def _nuscenes_priors(monkeypatch, priors_file):
+    """The paper's nuScenes configs parse only with a priors file (IPD3D_NUS_PRIORS)."""
+    monkeypatch.setenv('IPD3D_NUS_PRIORS', str(priors_file))
 
 
 def load(stem):
@@ -147,6 +186,71 @@ def test_paper_nuscenes_setting():
     assert [(s.type, s.milestones, s.gamma) for s in cfg.param_scheduler] == [
         ('MultiStepLR', [12, 20], 0.1)]
     assert cfg.train_dataloader.batch_size == 4 and cfg.auto_scale_lr.base_batch_size == 32
+
+
+@pytest.mark.parametrize('stem', NUSCENES_PAPER_CONFIGS)
+def test_nuscenes_paper_configs_carry_the_training_infos_priors(stem, priors_file):
+    """The SMOKE priors are the statistics of the infos the priors tool read (hand-computed
+    here), not numbers of the synthetic world."""
+    coder = load(stem).model.bbox_head.bbox_coder
+    depths = np.array([10.0 + 2 * i for i in range(10)] + [40.0])
+    assert coder.type == 'SMOKECoder' and coder.code_size == 7
+    np.testing.assert_allclose(coder.base_depth, [depths.mean(), depths.std()])
+    expected_dims = [[1.0 + i, 1.5, 0.5 + 0.1 * i] for i in range(10)]
+    expected_dims[0] = [(1.0 + 3.0) / 2, (1.5 + 1.7) / 2, (0.5 + 0.9) / 2]  # two cars
+    np.testing.assert_allclose(coder.base_dims, expected_dims)
+    assert load(stem).smoke_priors_file == str(priors_file)
+
+
+@pytest.mark.parametrize('stem', NUSCENES_PAPER_CONFIGS)
+def test_nuscenes_paper_configs_refuse_to_parse_without_priors(stem, monkeypatch, tmp_path):
+    missing = tmp_path / 'no_priors.json'
+    monkeypatch.setenv('IPD3D_NUS_PRIORS', str(missing))
+    with pytest.raises(FileNotFoundError, match='mono3d-ipd3d-priors') as err:
+        load(stem)
+    assert f'--json {missing}' in str(err.value)  # the command that writes the file
+
+
+def test_priors_file_must_match_the_head_classes(priors_file, tmp_path):
+    good = json.loads(priors_file.read_text())
+    assert smoke_coder_from_file(priors_file, NUS_CLASSES)['base_dims'][0] == tuple(
+        good['base_dims'][0])
+    for name, change in (('order', dict(classes=NUS_CLASSES[::-1])),
+                         ('subset', dict(classes=NUS_CLASSES[:3])),
+                         ('std', dict(base_depth=[30.0, 0.0])),
+                         ('size', dict(base_dims=[[1.0, -1.0, 1.0]] * 10)),
+                         ('rows', dict(base_dims=good['base_dims'][:9]))):
+        bad = tmp_path / f'{name}.json'
+        bad.write_text(json.dumps(dict(good, **change)))
+        with pytest.raises(ValueError):
+            smoke_coder_from_file(bad, NUS_CLASSES)
+
+
+def test_hourglass104_forward_on_a_small_image():
+    """The paper's HourglassNet-104 network built from the config, one forward at 120 x 250:
+    the preprocessor pads to the hourglass' multiple of 128, the head's maps come out at
+    the stride AffineResize's `trans_mat` (down_ratio) maps boxes to, finite."""
+    torch.manual_seed(0)
+    cfg = load(MAIN)
+    model = build_model(cfg.model).eval()
+    down_ratios = {t.down_ratio for t in cfg.train_pipeline + cfg.test_pipeline
+                   if t.type == 'AffineResize'}
+    assert down_ratios == {4}
+    img = torch.randint(0, 256, (3, 120, 250), dtype=torch.uint8)
+    data = model.data_preprocessor(dict(inputs=dict(img=[img]),
+                                        data_samples=[Det3DDataSample()]), False)
+    imgs = data['inputs']['imgs']
+    assert imgs.shape == (1, 3, 128, 256)
+    with torch.no_grad():
+        feats = model.neck(model.backbone(imgs))
+        cls_scores, bbox_preds = model.bbox_head(feats)
+    assert len(feats) == 1 and feats[0].shape == (1, 256, 128 // 4, 256 // 4)
+    groups = len(NUSCENES_CLASS_GROUPS)
+    assert cls_scores[0].shape == (1, 10, 32, 64)
+    assert bbox_preds[0].shape == (1, groups * 9, 32, 64)  # 8 SMOKE channels + ORC, per group
+    assert torch.isfinite(feats[0]).all() and torch.isfinite(bbox_preds[0]).all()
+    assert ((cls_scores[0] >= 1e-4) & (cls_scores[0] <= 1 - 1e-4)).all()
+    assert feats[0].std() > 0  # not a dead network
 
 
 def test_hourglass_adapter_hands_the_head_the_last_stack():

@@ -5,6 +5,8 @@ change only the data (tiny synthetic worlds, the real KITTI / nuScenes samples),
 (1 epoch, batch <= 2, smaller inputs through ``--cfg-options``), DCN (off on the CPU) and the
 pretrained-weight download (off).
 """
+import json
+
 import pytest
 from mmengine.config import Config
 
@@ -70,9 +72,17 @@ def test_kitti_config_on_the_real_kitti_frames(upstream_testdata, tmp_path):
         assert 0.0 <= metrics[prefix + name] <= 100.0
 
 
-def test_nuscenes_training_and_zero_shot_kitti_test(upstream_testdata, tmp_path):
+def test_nuscenes_training_and_zero_shot_kitti_test(upstream_testdata, tmp_path, monkeypatch):
     """DLA-34 variant on the real CAM_BACK_LEFT sample, then its checkpoint zero-shot on KITTI."""
     spec = write_nuscenes_mono3d_infos(tmp_path, upstream_testdata)
+    # the nuScenes configs parse only with a priors file; the one sample lacks most classes,
+    # so these are plausible round numbers for a one-epoch run, not statistics
+    priors = tmp_path / 'priors.json'
+    classes = ['car', 'truck', 'trailer', 'bus', 'construction_vehicle', 'bicycle',
+               'motorcycle', 'pedestrian', 'traffic_cone', 'barrier']
+    priors.write_text(json.dumps(dict(classes=classes, base_depth=[30.0, 20.0],
+                                      base_dims=[[4.6, 1.7, 1.9]] * 10)))
+    monkeypatch.setenv('IPD3D_NUS_PRIORS', str(priors))  # also seen by the tool subprocesses
     data = dict(data_root=spec['data_root'], ann_file=spec['ann_file'],
                 data_prefix=spec['data_prefix'])
     # NuScenesMetric needs the devkit's tables, absent here: CameraGroupMetric only

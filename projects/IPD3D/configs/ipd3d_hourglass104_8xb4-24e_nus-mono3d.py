@@ -26,18 +26,19 @@
 # fills the width, 4 px bands of padding above and below), about CenterNet's nuScenes
 # input, multiples of 128 for the hourglass and within a V100's memory at 4 images a GPU.
 #
-# Priors: SMOKE's regression priors must be the training set's statistics, computed with
-#     python -m mono3d_plugins.cli.ipd3d_priors data/nuscenes/nuscenes_infos_train.pkl \
+# Priors (a required step): SMOKE's regression priors, base_depth = (mean, std) of the
+# boxes' depth and base_dims = mean (l, h, w) per class, are statistics of the training
+# infos, read from the JSON that
+#     mono3d-ipd3d-priors data/nuscenes/nuscenes_infos_train.pkl \
 #         --classes car truck trailer bus construction_vehicle bicycle motorcycle \
-#                   pedestrian traffic_cone barrier
-# (all six cameras' `cam_instances`). The full nuScenes train infos are not available to
-# us: the values below are what that tool computes on the best data we have, the
-# package's synthetic six-camera nuScenes world (mono3d_plugins.synthetic.generate(...,
-# frames=100, cameras=<the six nus_* presets>, taxonomy='nuscenes', seed=0),
-# mv_infos_train.pkl, 2857 boxes). Its class sizes were set from nuScenes class means,
-# so `base_dims` are close to the real ones; its depths are the synthetic layout's
-# (objects 5-60 m around the ego), NOT nuScenes' distribution: recompute `base_depth`
-# (and `base_dims`) on the real train infos before training on nuScenes.
+#                   pedestrian traffic_cone barrier \
+#         --json data/nuscenes/ipd3d_smoke_priors_train.json
+# writes (all six cameras' `cam_instances`); IPD3D_NUS_PRIORS=<file> points elsewhere.
+# Without that file, or with other classes, this config (and every config inheriting it)
+# does not parse. No published nuScenes statistics fit SMOKECoder: upstream's nuScenes
+# PGD config has ten per-class depth priors where SMOKE has one, and its bicycle dims
+# repeat construction_vehicle's (see projects/IPD3D/README.md, "Priors"). The zero-shot
+# KITTI test needs the file the checkpoint was trained with.
 #
 # Evaluation: NuScenesMetric (mAP / NDS; it reads velocity columns, hence
 # test_cfg.pred_box_dim=9 with zero velocity, SMOKE predicts none) and CameraGroupMetric
@@ -50,12 +51,14 @@ custom_imports = dict(imports=['mono3d_plugins'], allow_failed_imports=False)
 # file, mmengine binds `_base_` to the merged bases (`_base_.class_names` below).
 from mono3d_plugins import ipd3d  # noqa: E402
 from mono3d_plugins.evaluation import camera_group_metric  # noqa: E402
+from mono3d_plugins.ipd3d import priors as ipd3d_priors  # noqa: E402
 
 data_root = 'data/nuscenes/'
 class_names = _base_.class_names  # the 10 nuScenes detection classes, upstream's order
 # CBGS' six groups
 class_groups = [list(group) for group in ipd3d.NUSCENES_CLASS_GROUPS]
 virtual_focal = 1000.0  # Phi (Sec. IV-B c), original-image pixels
+smoke_priors_file = '{{$IPD3D_NUS_PRIORS:data/nuscenes/ipd3d_smoke_priors_train.json}}'
 img_scale = (896, 512)
 
 model = dict(
@@ -96,22 +99,8 @@ model = dict(
         # enlarged positives: the paper gives no value; ours
         gaussian_radius_scale=2.0,
         min_radius=1,
-        bbox_coder=dict(
-            type='SMOKECoder',
-            base_depth=(28.03, 15.06),  # synthetic stand-in, see the header
-            base_dims=(  # mean (l, h, w)
-                (4.64, 1.73, 1.95),  # car
-                (6.97, 2.82, 2.54),  # truck
-                (12.01, 3.88, 2.91),  # trailer
-                (11.28, 3.43, 2.92),  # bus
-                (6.41, 3.18, 2.86),  # construction_vehicle
-                (1.68, 1.27, 0.6),  # bicycle
-                (2.1, 1.45, 0.77),  # motorcycle
-                (0.72, 1.77, 0.67),  # pedestrian
-                (0.41, 1.07, 0.41),  # traffic_cone
-                (0.47, 0.98, 2.51),  # barrier
-            ),
-            code_size=7)),
+        # the training infos' statistics (see the header)
+        bbox_coder=ipd3d_priors.smoke_coder_from_file(smoke_priors_file, class_names)),
     train_cfg=None,
     test_cfg=dict(topK=100, local_maximum_kernel=3, max_per_img=100, score_thr=0.25,
                   pred_box_dim=9))
