@@ -102,7 +102,7 @@ model = dict(
         # the training infos' statistics (see the header)
         bbox_coder=ipd3d_priors.smoke_coder_from_file(smoke_priors_file, class_names)),
     train_cfg=None,
-    test_cfg=dict(topK=100, local_maximum_kernel=3, max_per_img=100, score_thr=0.25,
+    test_cfg=dict(topk=100, local_maximum_kernel=3, max_per_img=100, score_thr=0.25,
                   pred_box_dim=9))
 
 backend_args = None
