@@ -356,7 +356,13 @@ class GAC3DHead(BaseMono3DDenseHead):
         yaw = alpha_to_yaw(alpha, u_center, cam2img)
         center = solve_center_from_keypoints(keypoints, dims, yaw, cam2img,
                                              on_degenerate='nan')
-        yaw = alpha_to_yaw(alpha, u_center, cam2img, depth=center[:, 2].detach())
+        # a degenerate first solve (NaN depth) keeps the first yaw: the exact ray angle at a
+        # NaN depth would send NaN gradients (0 * NaN) back into alpha and the keypoints
+        depth = center[:, 2].detach()
+        solved = torch.isfinite(depth)
+        exact = alpha_to_yaw(alpha, u_center, cam2img,
+                             depth=torch.where(solved, depth, torch.ones_like(depth)))
+        yaw = torch.where(solved, exact, yaw)
         if camera_height is not None and self.ground_guide is not None:
             center = self.ground_guide.refine(keypoints, dims, yaw, cam2img, camera_height)[0]
         else:
@@ -397,9 +403,10 @@ class GAC3DHead(BaseMono3DDenseHead):
                                                                              t['alpha'])
         decoded = self._decode_objects(values, cells, t['labels'], t['cam2img'], t['inv_trans'])
         ramp = ramp_weight(self.train_progress)
-        position_error = (decoded['center'] - t['center']).norm(dim=-1)
-        solved = torch.isfinite(position_error)  # degenerate keypoint systems are left out
-        position_error = torch.where(solved, position_error, torch.zeros_like(position_error))
+        # degenerate keypoint systems (NaN centres) are left out before the norm, whose
+        # backward would turn their NaNs into NaN gradients even behind a torch.where
+        solved = torch.isfinite(decoded['center'].detach()).all(dim=-1)
+        position_error = (decoded['center'][solved] - t['center'][solved]).norm(dim=-1)
         losses['loss_position'] = (self.loss_position_weight * position_error.sum()
                                    / max(1, int(solved.sum()))
                                    * (ramp if 'position' in self.ramped_losses else 1.0))

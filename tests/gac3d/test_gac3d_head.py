@@ -16,11 +16,11 @@ from mono3d_plugins.gac3d.gac3d_head import (
 )
 from mono3d_plugins.gac3d.rotation import AxisHeadingAlphaCoder, MultiBinAlphaCoder
 from mono3d_plugins.ops import PacConv2d
+from tests.support.cameras import KITTI_IMAGE_SIZE, KITTI_P2_000007
 
 # KITTI P2 of the upstream sample frame (translation column included).
-P2 = torch.tensor([[721.5377, 0.0, 609.5593, 44.85728], [0.0, 721.5377, 172.854, 0.2163791],
-                   [0.0, 0.0, 1.0, 0.002745884], [0.0, 0.0, 0.0, 1.0]])
-ORIG_W, ORIG_H = 1242, 375
+P2 = torch.tensor(KITTI_P2_000007)
+ORIG_W, ORIG_H = KITTI_IMAGE_SIZE
 
 
 def _sample(boxes, input_hw=(384, 1280), down=4, labels=None):
@@ -158,6 +158,30 @@ def test_ideal_outputs_give_zero_geometry_losses_and_unit_iou():
     decoded = head._decode_objects(values, t['cell'], t['labels'], t['cam2img'], t['inv_trans'])
     iou = head._aligned_iou3d(decoded, t['boxes'])
     assert torch.allclose(iou, torch.ones(3), atol=1e-3)
+
+
+def test_a_degenerate_keypoint_system_gives_no_nan_gradient():
+    """All keypoints of car 0 on one pixel (``hps = 0`` at its cell), a rank-2 keypoint system
+    like those a freshly initialised head can output: its centre is NaN and it is left out of
+    ``loss_position`` (the other two decode exactly), and every gradient stays finite (the
+    exact yaw at the NaN depth of the failed first solve used to send 0 * NaN = NaN back into
+    the keypoints, hence into the PAC layers and the depth guidance)."""
+    head = _head()
+    sample = _sample(_cars())
+    outs, t = _ideal_outputs(head, sample)
+    x, y = t['cell'][0].tolist()
+    outs['hps'][0, :, y, x] = 0.0
+    outs = {name: out.requires_grad_() for name, out in outs.items()}
+    values = {name: outs[name][0, :, t['cell'][:, 1], t['cell'][:, 0]].T for name in HEAD_NAMES}
+    decoded = head._decode_objects(values, t['cell'], t['labels'], t['cam2img'], t['inv_trans'])
+    assert torch.isnan(decoded['center'][0]).all() and torch.isfinite(decoded['center'][1:]).all()
+    losses = head.loss_by_feat(outs, [sample.gt_instances_3d], [sample.gt_instances],
+                               [sample.metainfo])
+    assert losses['loss_position'].item() < 2e-3
+    sum(losses.values()).backward()
+    for name, out in outs.items():
+        assert torch.isfinite(out.grad).all(), name
+    assert outs['hps'].grad[0, :, y, x].abs().sum() > 0  # still trained by loss_keypoints
 
 
 def test_losses_train_the_head_with_pac():
