@@ -2,7 +2,8 @@
 
 Importing the package (``custom_imports=dict(imports=['mono3d_plugins'])`` in a
 config) checks the mm stack's versions, applies the small compatibility fixes
-of :mod:`mono3d_plugins.compat` and registers every plugin module into the
+of :mod:`mono3d_plugins.compat` (the only place that changes upstream behaviour;
+``mono3d_plugins.compat.status()`` lists them) and registers every plugin module into the
 ``mmdet3d`` registries.
 """
 from importlib import metadata as _metadata
@@ -42,12 +43,8 @@ def check_mm_stack():
 
 check_mm_stack()
 
-from . import _config_scope  # noqa: E402
-
-_config_scope.install()  # `mono3d_plugins::` config paths (see _config_scope)
-
 from . import (  # noqa: E402,F401
-    compat,  # noqa: E402  (patches must precede model building)
+    compat,  # every change to upstream behaviour; must precede model building
     datasets,
     evaluation,
     gac3d,  # the paper rooms import the floors they use (geometry, ops) themselves

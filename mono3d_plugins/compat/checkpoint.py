@@ -57,6 +57,10 @@ TRUSTED_CHECKPOINTS_ENV = 'MONO3D_TRUSTED_CHECKPOINTS'
 #: (all of mmengine's) unpickle everything while it is set.
 _TORCH_FORCE_NO_WEIGHTS_ONLY_ENV = 'TORCH_FORCE_NO_WEIGHTS_ONLY_LOAD'
 
+#: What :func:`apply` changes upstream (listed by :func:`mono3d_plugins.compat.status`).
+PATCHES = ('torch.serialization safe globals (add_safe_globals); with '
+           f'{TRUSTED_CHECKPOINTS_ENV}=1 also TORCH_FORCE_NO_WEIGHTS_ONLY_LOAD=1')
+
 #: The statistics ``HistoryBuffer._set_default_statistics`` registers; the only
 #: attributes ``getattr`` may resolve while unpickling.
 _HISTORY_BUFFER_STATISTICS = ('min', 'max', 'current', 'mean')
@@ -140,3 +144,16 @@ def apply():
     register_checkpoint_safe_globals()
     if os.environ.get(TRUSTED_CHECKPOINTS_ENV, '0').lower() in ('1', 'true', 'yes', 'y'):
         allow_unsafe_checkpoint_loading()
+
+
+def state():
+    """``(active, reason)``: whether Runner checkpoints load under ``weights_only`` here."""
+    if os.environ.get(_TORCH_FORCE_NO_WEIGHTS_ONLY_ENV) == '1':
+        return True, ('UNSAFE: torch.load unpickles everything (trusted checkpoints opted in '
+                      f'with {TRUSTED_CHECKPOINTS_ENV}=1 or allow_unsafe_checkpoint_loading)')
+    if not hasattr(torch.serialization, 'get_safe_globals'):
+        return False, 'this torch (< 2.5) has no inspectable weights_only allow-list'
+    if HistoryBuffer not in torch.serialization.get_safe_globals():
+        return False, 'the allow-list entries are not registered (call apply())'
+    return True, ('torch >= 2.6 defaults to weights_only=True and mmengine 0.10.7 saves numpy '
+                  'and HistoryBuffer objects (mmengine#1655): exactly those are allow-listed')

@@ -45,6 +45,9 @@ from torch import distributed as torch_dist
 
 #: Attribute set on the installed wrappers, so :func:`apply` is idempotent.
 _PATCHED = '_mono3d_cpu_fallback'
+#: What :func:`apply` changes upstream (listed by :func:`mono3d_plugins.compat.status`).
+PATCHES = ('mmengine.dist.utils._init_dist_pytorch and '
+           'mmengine.model.wrappers.MMDistributedDataParallel.__init__')
 
 
 def _accelerator_available():
@@ -95,3 +98,15 @@ def apply():
     if not getattr(MMDistributedDataParallel.__init__, _PATCHED, False):
         MMDistributedDataParallel.__init__ = _cpu_aware_ddp_init(
             MMDistributedDataParallel.__init__)
+
+
+def state():
+    """``(active, reason)``: whether the CPU paths of the wrappers are taken here."""
+    installed = (getattr(dist_utils._init_dist_pytorch, _PATCHED, False)
+                 and getattr(MMDistributedDataParallel.__init__, _PATCHED, False))
+    if not installed:
+        return False, 'the wrappers are not installed (call apply())'
+    if _accelerator_available():
+        return False, 'an accelerator is available: the wrappers call mmengine unchanged'
+    return True, ('no CUDA / MLU / NPU / MUSA: launcher=pytorch uses gloo and DDP gets no '
+                  'device_ids (mmengine 0.10.7 would call torch.cuda.set_device)')

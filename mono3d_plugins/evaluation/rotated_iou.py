@@ -5,7 +5,7 @@ Upstream KITTI evaluation (``mmdet3d.evaluation.functional.kitti_utils``) comput
 without a CUDA driver. :func:`rotate_iou_cpu_eval` returns the same numbers on the CPU: to
 float32 rounding for boxes in general position, and the exact geometric value where edges
 coincide, where the float32 kernel can drop intersection vertices (e.g. ``IoU(b, b)`` < 1; see
-:mod:`mono3d_plugins.evaluation.kitti_cpu`).
+:mod:`mono3d_plugins.compat.kitti_rotated_iou`).
 
 Geometry
 --------

@@ -14,13 +14,13 @@ from mmdet3d.structures import CameraInstance3DBoxes, Det3DDataSample, LiDARInst
 from mmengine.evaluator import Evaluator
 from mmengine.structures import InstanceData
 
-from mono3d_plugins.datasets import write_nuscenes_mono3d_infos
 from mono3d_plugins.evaluation.camera_group_metric import (
     CameraGroupMetric,
     accumulate_class,
     camera_from_path,
 )
 from mono3d_plugins.synthetic import PRESETS, dataset_cfg, generate
+from tests.support.upstream_samples import write_nuscenes_mono3d_infos
 
 CLASSES = ('car', 'pedestrian', 'barrier', 'traffic_cone')
 CAR, PED, BARRIER, CONE = range(4)

@@ -156,7 +156,7 @@ def test_matches_upstream_cuda_kernel_in_the_numba_simulator(tmp_path):
     """Same numbers as upstream's kernel (run by numba's CUDA simulator) in general position.
 
     Boxes are random, so no edges coincide: there the float32 kernel is known to drop
-    vertices (see :mod:`mono3d_plugins.evaluation.kitti_cpu`).
+    vertices (see :mod:`mono3d_plugins.compat.kitti_rotated_iou`).
     """
     package = Path(importlib.util.find_spec('mmdet3d').submodule_search_locations[0])
     kernel_file = package / 'evaluation' / 'functional' / 'kitti_utils' / 'rotate_iou.py'

@@ -3,12 +3,11 @@ import numpy as np
 import torch
 from mmdet3d.structures import CameraInstance3DBoxes, points_cam2img
 
-# KITTI-like CAM2 projection and image size.
-CAM2IMG = np.array([[721.5377, 0.0, 609.5593, 44.85728],
-                    [0.0, 721.5377, 172.854, 0.2163791],
-                    [0.0, 0.0, 1.0, 0.002745884],
-                    [0.0, 0.0, 0.0, 1.0]])
-IMG_HEIGHT, IMG_WIDTH = 375, 1242
+from .cameras import KITTI_IMAGE_SIZE, KITTI_P2_000007
+
+# KITTI CAM2 projection and image size.
+CAM2IMG = np.array(KITTI_P2_000007)
+IMG_WIDTH, IMG_HEIGHT = KITTI_IMAGE_SIZE
 # LiDAR (x forward, y left, z up) -> camera (x right, y down, z forward).
 LIDAR2CAM = np.array([[0.0, -1.0, 0.0, 0.0],
                       [0.0, 0.0, -1.0, 0.0],

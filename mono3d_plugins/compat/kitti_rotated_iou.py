@@ -1,5 +1,8 @@
 """CPU path for KITTI BEV / 3D AP in mmdet3d (``KittiMetric``, ``kitti_eval``).
 
+The rotated-IoU maths is :func:`mono3d_plugins.evaluation.rotated_iou.rotate_iou_cpu_eval`
+(a metric implementation); this module only routes upstream's evaluation to it.
+
 Why
     ``mmdet3d.evaluation.functional.kitti_utils.eval`` computes BEV and 3D overlaps with
     ``rotate_iou.rotate_iou_gpu_eval``, a ``numba.cuda`` kernel. Without a CUDA driver the
@@ -9,7 +12,7 @@ Why
     evaluate ``bev`` or ``3d``. Only ``NUMBA_ENABLE_CUDASIM=1`` runs them, very slowly.
 
 What
-    :func:`install_cpu_rotated_iou` makes that module's ``rotate_iou_gpu_eval`` a shim with
+    :func:`apply` makes that module's ``rotate_iou_gpu_eval`` a shim with
     the upstream signature ``(boxes, query_boxes, criterion=-1, device_id=0)`` that calls
     :func:`~mono3d_plugins.evaluation.rotated_iou.rotate_iou_cpu_eval` (``device_id`` is
     accepted and ignored). If the real module is already imported, its attribute is replaced;
@@ -21,7 +24,8 @@ What
     path. Nothing else in mmdet3d uses that module.
 
 When
-    At ``import mono3d_plugins`` (hence with ``custom_imports=['mono3d_plugins']``), if
+    At ``import mono3d_plugins`` (hence with ``custom_imports=['mono3d_plugins']``), through
+    :func:`mono3d_plugins.compat.apply`, if
     ``numba.cuda.is_available()`` is False, or if the environment variable
     ``MONO3D_FORCE_CPU_IOU=1`` is set. With CUDA available and no override the GPU kernel is
     left untouched. Calling it again is a no-op.
@@ -37,14 +41,16 @@ import os
 import sys
 import types
 
-from .rotated_iou import rotate_iou_cpu_eval
+from ..evaluation.rotated_iou import rotate_iou_cpu_eval
 
-__all__ = ['FORCE_CPU_ENV', 'ROTATE_IOU_MODULE', 'install_cpu_rotated_iou']
+__all__ = ['FORCE_CPU_ENV', 'PATCHES', 'ROTATE_IOU_MODULE', 'apply', 'state']
 
 #: Environment variable that forces the CPU path when set to ``1``.
 FORCE_CPU_ENV = 'MONO3D_FORCE_CPU_IOU'
 #: The upstream module whose ``rotate_iou_gpu_eval`` the KITTI evaluation imports.
 ROTATE_IOU_MODULE = 'mmdet3d.evaluation.functional.kitti_utils.rotate_iou'
+#: What :func:`apply` changes upstream (listed by :func:`mono3d_plugins.compat.status`).
+PATCHES = f'{ROTATE_IOU_MODULE}.rotate_iou_gpu_eval (a stand-in module if unimportable)'
 
 
 def _rotate_iou_gpu_eval_on_cpu(boxes, query_boxes, criterion=-1, device_id=0):
@@ -62,7 +68,7 @@ def _rotate_iou_gpu_eval_on_cpu(boxes, query_boxes, criterion=-1, device_id=0):
     return rotate_iou_cpu_eval(boxes, query_boxes, criterion)
 
 
-def install_cpu_rotated_iou():
+def apply():
     """Route mmdet3d's KITTI rotated IoU to the CPU when CUDA is unavailable or forced.
 
     See the module docstring for why, what and when. Idempotent.
@@ -82,9 +88,19 @@ def install_cpu_rotated_iou():
     if module is None:
         module = types.ModuleType(
             ROTATE_IOU_MODULE,
-            'Stand-in installed by mono3d_plugins.evaluation.kitti_cpu: rotate_iou_gpu_eval '
-            'runs mono3d_plugins.evaluation.rotate_iou_cpu_eval on the CPU.')
+            'Stand-in installed by mono3d_plugins.compat.kitti_rotated_iou: '
+            'rotate_iou_gpu_eval runs mono3d_plugins.evaluation.rotate_iou_cpu_eval on the CPU.')
         sys.modules[ROTATE_IOU_MODULE] = module
         kitti_utils.rotate_iou = module
     module.rotate_iou_gpu_eval = _rotate_iou_gpu_eval_on_cpu
     return True
+
+
+def state():
+    """``(active, reason)``: whether upstream's KITTI evaluation runs the CPU IoU here."""
+    module = sys.modules.get(ROTATE_IOU_MODULE)
+    if getattr(module, 'rotate_iou_gpu_eval', None) is not _rotate_iou_gpu_eval_on_cpu:
+        return False, 'numba finds a CUDA device: the upstream kernel is kept'
+    if os.environ.get(FORCE_CPU_ENV) == '1':
+        return True, f'{FORCE_CPU_ENV}=1 selects the exact CPU rotated IoU'
+    return True, 'numba finds no CUDA device, so the upstream kernel cannot run'

@@ -1,4 +1,4 @@
-"""KITTI BEV / 3D AP through upstream mmdet3d on the CPU path of mono3d_plugins.evaluation."""
+"""KITTI BEV / 3D AP through upstream mmdet3d on the CPU path of mono3d_plugins.compat."""
 import importlib
 import os
 import sys
@@ -14,12 +14,32 @@ from mmdet3d.evaluation.functional import kitti_eval, kitti_utils
 from mmdet3d.evaluation.functional.kitti_utils.eval import bev_box_overlap, d3_box_overlap
 from mmdet3d.structures import CameraInstance3DBoxes
 
-from mono3d_plugins.evaluation import install_cpu_rotated_iou, kitti_cpu
-
-from .kitti_scene import CAM2IMG, IMG_HEIGHT, IMG_WIDTH, LIDAR2CAM, NUM_FRAMES, kitti_annos
+from mono3d_plugins.compat import kitti_rotated_iou
+from tests.support.kitti_scene import (
+    CAM2IMG,
+    IMG_HEIGHT,
+    IMG_WIDTH,
+    LIDAR2CAM,
+    NUM_FRAMES,
+    kitti_annos,
+    make_scene,
+)
 
 EVAL_TYPES = ('bbox', 'bev', '3d')
 CAR_AP_PREFIX = 'KITTI/Car_'
+
+
+@pytest.fixture(scope='module')
+def kitti_scene():
+    """``(frames, scores)`` of :func:`tests.support.kitti_scene.make_scene`."""
+    return make_scene()
+
+
+@pytest.fixture(scope='module')
+def gt_annos(kitti_scene):
+    """KITTI ground-truth annotations of the scene (48 Cars over 16 frames)."""
+    frames, _ = kitti_scene
+    return [kitti_annos(boxes, np.zeros(len(boxes))) for boxes in frames]
 
 
 def _car_aps(ap_dict, kind):
@@ -35,43 +55,44 @@ def _evaluate(gt_annos, dt_annos):
 
 
 def test_cpu_function_is_installed_and_install_is_idempotent():
-    cpu_expected = (os.environ.get(kitti_cpu.FORCE_CPU_ENV) == '1'
+    cpu_expected = (os.environ.get(kitti_rotated_iou.FORCE_CPU_ENV) == '1'
                     or not numba.cuda.is_available())
-    module = importlib.import_module(kitti_cpu.ROTATE_IOU_MODULE)
-    assert (module.rotate_iou_gpu_eval is kitti_cpu._rotate_iou_gpu_eval_on_cpu) == cpu_expected
-    assert install_cpu_rotated_iou() == cpu_expected
-    assert install_cpu_rotated_iou() == cpu_expected
-    assert importlib.import_module(kitti_cpu.ROTATE_IOU_MODULE) is module
+    module = importlib.import_module(kitti_rotated_iou.ROTATE_IOU_MODULE)
+    shim = kitti_rotated_iou._rotate_iou_gpu_eval_on_cpu
+    assert (module.rotate_iou_gpu_eval is shim) == cpu_expected
+    assert kitti_rotated_iou.apply() == cpu_expected
+    assert kitti_rotated_iou.apply() == cpu_expected
+    assert importlib.import_module(kitti_rotated_iou.ROTATE_IOU_MODULE) is module
 
 
 def test_cuda_kernel_kept_when_cuda_is_available_unless_forced(monkeypatch):
     def cuda_kernel(boxes, query_boxes, criterion=-1, device_id=0):
         raise AssertionError('stands in for the CUDA kernel; never called here')
 
-    upstream = types.ModuleType(kitti_cpu.ROTATE_IOU_MODULE)
+    upstream = types.ModuleType(kitti_rotated_iou.ROTATE_IOU_MODULE)
     upstream.rotate_iou_gpu_eval = cuda_kernel
-    monkeypatch.setitem(sys.modules, kitti_cpu.ROTATE_IOU_MODULE, upstream)
+    monkeypatch.setitem(sys.modules, kitti_rotated_iou.ROTATE_IOU_MODULE, upstream)
     monkeypatch.setattr(numba.cuda, 'is_available', lambda: True)
-    monkeypatch.delenv(kitti_cpu.FORCE_CPU_ENV, raising=False)
-    assert install_cpu_rotated_iou() is False
+    monkeypatch.delenv(kitti_rotated_iou.FORCE_CPU_ENV, raising=False)
+    assert kitti_rotated_iou.apply() is False
     assert upstream.rotate_iou_gpu_eval is cuda_kernel
 
-    monkeypatch.setenv(kitti_cpu.FORCE_CPU_ENV, '1')
-    assert install_cpu_rotated_iou() is True
-    assert sys.modules[kitti_cpu.ROTATE_IOU_MODULE] is upstream
-    assert upstream.rotate_iou_gpu_eval is kitti_cpu._rotate_iou_gpu_eval_on_cpu
+    monkeypatch.setenv(kitti_rotated_iou.FORCE_CPU_ENV, '1')
+    assert kitti_rotated_iou.apply() is True
+    assert sys.modules[kitti_rotated_iou.ROTATE_IOU_MODULE] is upstream
+    assert upstream.rotate_iou_gpu_eval is kitti_rotated_iou._rotate_iou_gpu_eval_on_cpu
 
 
 def test_stand_in_module_replaces_the_unimportable_upstream_one(monkeypatch):
     # Without CUDA, importing upstream's rotate_iou raises (its kernel compiles at import):
     # the install registers a stand-in instead, which eval.py's call-time import resolves to.
-    monkeypatch.delitem(sys.modules, kitti_cpu.ROTATE_IOU_MODULE, raising=False)
+    monkeypatch.delitem(sys.modules, kitti_rotated_iou.ROTATE_IOU_MODULE, raising=False)
     monkeypatch.setattr(kitti_utils, 'rotate_iou', None, raising=False)
     monkeypatch.setattr(numba.cuda, 'is_available', lambda: False)
-    assert install_cpu_rotated_iou() is True
-    stand_in = sys.modules[kitti_cpu.ROTATE_IOU_MODULE]
+    assert kitti_rotated_iou.apply() is True
+    stand_in = sys.modules[kitti_rotated_iou.ROTATE_IOU_MODULE]
     assert kitti_utils.rotate_iou is stand_in
-    assert stand_in.rotate_iou_gpu_eval is kitti_cpu._rotate_iou_gpu_eval_on_cpu
+    assert stand_in.rotate_iou_gpu_eval is kitti_rotated_iou._rotate_iou_gpu_eval_on_cpu
     bev = np.array([[1.0, 10.0, 4.0, 2.0, 0.4]])
     np.testing.assert_allclose(bev_box_overlap(bev, bev), [[1.0]], atol=1e-6)
 
