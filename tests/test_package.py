@@ -1,4 +1,6 @@
-"""The package as users meet it: the version gate, registration, config lookup, the wheel."""
+"""The package as users meet it: the version gate, registration, config lookup, the wheels."""
+import base64
+import hashlib
 import subprocess
 import sys
 import zipfile
@@ -9,8 +11,10 @@ from mmengine.config import Config
 
 import mono3d_plugins
 from mono3d_plugins.cli.mm_tools import package_config
+from tests.support.upstream_samples import write_kitti_mono3d_infos
 
 ROOT = Path(__file__).resolve().parents[1]
+PTH = 'mono3d_plugins.pth'
 QUICKSTART = str(package_config('quickstart/smoke_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py'))
 
 
@@ -38,10 +42,11 @@ def test_version_gate_missing_package(monkeypatch):
         mono3d_plugins.check_mm_stack()
 
 
-def test_user_config_inherits_package_bases_under_upstream_tools(tmp_path):
+def test_user_config_inherits_package_bases_under_upstream_tools(tmp_path, upstream_testdata):
     """A user's config outside the package: `mono3d_plugins::` bases resolve in a fresh
     interpreter *before* custom_imports runs (mono3d_plugins.pth start-up hook), and the
     modules they name build (the `mono3d_plugins` scope falls back to mmdet3d's registries)."""
+    spec = write_kitti_mono3d_infos(tmp_path, upstream_testdata)
     (tmp_path / 'user_cfg.py').write_text(
         "_base_ = ['mmdet3d::_base_/default_runtime.py',\n"
         "          'mono3d_plugins::_base_/datasets/synthetic-kitti-mono3d.py']\n"
@@ -53,8 +58,7 @@ def test_user_config_inherits_package_bases_under_upstream_tools(tmp_path):
         'from mmdet3d.registry import DATASETS, METRICS\n'
         'from mmengine.registry import init_default_scope\n'
         'init_default_scope(cfg.default_scope)\n'
-        'from mono3d_plugins.datasets import write_kitti_mono3d_infos\n'
-        f'spec = write_kitti_mono3d_infos({str(tmp_path)!r})\n'
+        f'spec = {spec!r}\n'
         'ds_cfg = cfg.train_dataloader.dataset\n'
         'assert ds_cfg["_scope_"] == "mono3d_plugins"\n'
         'ds_cfg.update(data_root=spec["data_root"], ann_file=spec["ann_file"],\n'
@@ -80,12 +84,24 @@ def test_quickstart_config_inherits_upstream_smoke():
     assert cfg.val_evaluator.type == 'KittiMetric'
 
 
-def test_wheel_ships_configs(tmp_path):
+def assert_ships_startup_hook(wheel: Path):
+    """``mono3d_plugins.pth`` at the wheel's root, equal to the source one, hashed in RECORD."""
+    with zipfile.ZipFile(wheel) as archive:
+        data = archive.read(PTH)
+        record = archive.read(next(n for n in archive.namelist()
+                                   if n.endswith('.dist-info/RECORD'))).decode()
+    assert data == (ROOT / PTH).read_bytes()
+    digest = base64.urlsafe_b64encode(hashlib.sha256(data).digest()).rstrip(b'=').decode()
+    assert f'{PTH},sha256={digest},{len(data)}' in record.splitlines()
+
+
+def test_wheel_ships_configs_and_the_startup_hook(tmp_path):
     out = subprocess.run([sys.executable, '-m', 'pip', 'wheel', '--no-deps',
                           '--no-build-isolation', '-q', '-w', str(tmp_path), str(ROOT)],
                          capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     wheel = next(tmp_path.glob('mono3d_plugins-*.whl'))
+    assert_ships_startup_hook(wheel)
     names = zipfile.ZipFile(wheel).namelist()
     for cfg in ('mono3d_plugins/.mim/configs/_base_/datasets/synthetic-kitti-mono3d.py',
                 'mono3d_plugins/.mim/configs/quickstart/'
@@ -93,3 +109,27 @@ def test_wheel_ships_configs(tmp_path):
         assert cfg in names
     top_level = next(n for n in names if n.endswith('top_level.txt'))
     assert zipfile.ZipFile(wheel).read(top_level).decode().split() == ['mono3d_plugins']
+
+    # installed, the hook sits at the top of the site folder and runs at start-up
+    site_dir = tmp_path / 'site'
+    out = subprocess.run([sys.executable, '-m', 'pip', 'install', '--no-deps', '-q',
+                          '--target', str(site_dir), str(wheel)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert (site_dir / PTH).read_bytes() == (ROOT / PTH).read_bytes()
+    code = ('import site, sys; site.addsitedir(sys.argv[1]); '
+            'print(any(getattr(f, "mono3d_plugins_scope", False) for f in sys.meta_path))')
+    out = subprocess.run([sys.executable, '-S', '-c', code, str(site_dir)],
+                         capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.split() == ['True'], out.stderr
+
+
+def test_editable_wheel_ships_the_startup_hook(tmp_path):
+    """The PEP 660 hook as pip calls it (in the source folder, backend-path on sys.path)."""
+    code = ('import sys; sys.path.insert(0, "tools"); import pth_backend; '
+            'print(pth_backend.build_editable(sys.argv[1]))')
+    out = subprocess.run([sys.executable, '-c', code, str(tmp_path)], cwd=ROOT,
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    wheel = tmp_path / out.stdout.split()[-1]
+    assert wheel.name.endswith('.whl') and '.editable' in wheel.name
+    assert_ships_startup_hook(wheel)

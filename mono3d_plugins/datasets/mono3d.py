@@ -49,8 +49,8 @@ def check_camera_sample(info: dict, cam: str, where: str, need_instances: bool,
     if need_instances and cam not in (info.get('cam_instances') or {}):
         raise CameraInputError(
             f'{where}: key cam_instances[{cam!r}] is missing (monocular training and '
-            'evaluation need per-camera instances; mono3d_plugins.datasets.'
-            'upstream_samples shows how to add them to KITTI infos)')
+            'evaluation need per-camera instances: write the infos with mmdet3d 1.x '
+            'tools/create_data.py, or add them to older infos)')
 
 
 @DATASETS.register_module()

@@ -14,7 +14,7 @@ from mmengine.dist import get_backend, get_dist_info
 from mmengine.runner import Runner
 
 import mono3d_plugins.compat  # noqa: F401  (what `import mono3d_plugins` applies)
-from tests.compat.toy import record_hook, toy_config
+from tests.support.toy import record_hook, toy_config
 
 
 def main(work_dir, out_dir):

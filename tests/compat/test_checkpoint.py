@@ -15,8 +15,7 @@ from mmengine.runner import Runner, load_checkpoint
 
 from mono3d_plugins import compat
 from mono3d_plugins.compat import checkpoint as ckpt_compat
-
-from .toy import record_hook, toy_config
+from tests.support.toy import record_hook, toy_config
 
 
 def _train(work_dir, max_iters, **overrides):

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from mmdet3d.registry import DATASETS
 
-from mono3d_plugins.datasets import write_kitti_mono3d_infos, write_nuscenes_mono3d_infos
 from mono3d_plugins.geometry import CameraInputError
+from tests.support.upstream_samples import write_kitti_mono3d_infos, write_nuscenes_mono3d_infos
 
 MODALITY = dict(use_lidar=False, use_camera=True)
 

@@ -1,5 +1,5 @@
 """Upstream datasets and the upstream SMOKE pipeline / model on the real KITTI and nuScenes
-samples of mmdet3d's test data (read in place from ../shared/upstream_testdata)."""
+samples of mmdet3d's test data (read in place; see tests/support/upstream_samples.py)."""
 import os.path as osp
 
 import numpy as np
@@ -7,7 +7,7 @@ import pytest
 import torch
 from mmengine.config import Config
 
-from mono3d_plugins.datasets import write_kitti_mono3d_infos, write_nuscenes_mono3d_infos
+from tests.support.upstream_samples import kitti_dataset, write_nuscenes_mono3d_infos
 
 SMOKE_CFG = 'smoke/smoke_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d.py'
 
@@ -42,22 +42,12 @@ def smoke_cfg():
     return Config.fromfile(osp.join(osp.dirname(mmdet3d.__file__), '.mim', 'configs', SMOKE_CFG))
 
 
-def _kitti_dataset(upstream_testdata, tmp_path, pipeline, dataset_type='KittiDataset'):
-    from mmdet3d.registry import DATASETS
-    spec = write_kitti_mono3d_infos(tmp_path, upstream_testdata)
-    return DATASETS.build(dict(
-        type=dataset_type, data_root=spec['data_root'], ann_file=spec['ann_file'],
-        data_prefix=spec['data_prefix'], pipeline=pipeline, load_type='fov_image_based',
-        modality=dict(use_lidar=False, use_camera=True), box_type_3d='Camera',
-        metainfo=dict(classes=['Pedestrian', 'Cyclist', 'Car']), test_mode=False))
-
-
 @pytest.mark.parametrize('dataset_type', ['KittiDataset', 'KittiMono3DDataset'])
 def test_real_kitti_frames_load_and_centres_project(upstream_testdata, tmp_path, dataset_type):
     pipeline = [dict(type='LoadImageFromFileMono3D'),
                 dict(type='LoadAnnotations3D', with_bbox=True, with_label=True,
                      with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True)]
-    dataset = _kitti_dataset(upstream_testdata, tmp_path, pipeline, dataset_type)
+    dataset = kitti_dataset(upstream_testdata, tmp_path, pipeline, dataset_type)
     assert len(dataset) == 2
     labels = []
     for i in range(len(dataset)):
@@ -84,7 +74,7 @@ def test_upstream_smoke_pipeline_and_model_on_real_kitti(upstream_testdata, tmp_
                                                           smoke_cfg):
     from mmdet3d.registry import MODELS
     from mmengine.dataset import pseudo_collate
-    dataset = _kitti_dataset(upstream_testdata, tmp_path, smoke_cfg.train_pipeline)
+    dataset = kitti_dataset(upstream_testdata, tmp_path, smoke_cfg.train_pipeline)
     torch.manual_seed(0)
     samples = [dataset[i] for i in range(len(dataset))]
     for s in samples:  # AffineResize to 1280x384, trans_mat to the stride-4 feature map

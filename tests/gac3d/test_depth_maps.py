@@ -14,9 +14,9 @@ from mmdet3d.structures import CameraInstance3DBoxes
 from mmengine.dataset import pseudo_collate
 
 import mono3d_plugins.gac3d.depth_maps  # noqa: F401  (registers the transforms)
-from mono3d_plugins.datasets import write_kitti_mono3d_infos
 from mono3d_plugins.gac3d.depth_maps import project_points, warp_depth
 from mono3d_plugins.synthetic import PRESETS, dataset_cfg, generate
+from tests.support.upstream_samples import write_kitti_mono3d_infos
 
 ANNS = dict(type='LoadAnnotations3D', with_bbox=True, with_label=True, with_bbox_3d=True,
             with_label_3d=True, with_bbox_depth=True)

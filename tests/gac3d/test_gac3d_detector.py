@@ -12,9 +12,9 @@ from mmengine.config import Config
 from mmengine.dataset import pseudo_collate
 
 from mono3d_plugins import synthetic
-from mono3d_plugins.datasets import write_kitti_mono3d_infos
 from mono3d_plugins.gac3d.gac3d_head import HEAD_NAMES
 from mono3d_plugins.ops import PacConv2d
+from tests.support.upstream_samples import write_kitti_mono3d_infos
 
 CONFIGS = Path(__file__).resolve().parents[2] / 'projects' / 'GAC3D' / 'configs'
 CPU = 'gac3d_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d'
@@ -115,7 +115,7 @@ def test_e2e_config_on_the_real_kitti_frame_with_lidar_supervision(upstream_test
         if t['type'] == 'RandomShiftScale':
             t['aug_prob'] = 0.0
     test_cfg = dict(cfg.test_dataloader.dataset, **data)
-    test_cfg['pipeline'][1]['img_scale'] = (640, 192)
+    next(t for t in test_cfg['pipeline'] if t['type'] == 'AffineResize')['img_scale'] = (640, 192)
     # frame 000000 is the sample with a Velodyne scan
     train = batch_from(train_cfg, indices=(0, ))
     assert (train['data_samples'][0].gt_depth_map > 0).sum() > 500

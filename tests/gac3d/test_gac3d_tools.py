@@ -4,9 +4,8 @@ and the KITTI configs on the real KITTI frames."""
 import pytest
 
 from mono3d_plugins import synthetic
-from mono3d_plugins.datasets import write_kitti_mono3d_infos
-
-from ..tool_runs import input_size, run_test, run_train, write_config
+from tests.support.tool_runs import input_size, run_test, run_train, write_config
+from tests.support.upstream_samples import write_kitti_mono3d_infos
 
 pytestmark = pytest.mark.slow
 
@@ -45,8 +44,8 @@ def test_kitti_configs_on_the_real_kitti_frames(upstream_testdata, tmp_path):
     baseline = write_config(tmp_path / 'baseline.py',
                             'GAC3D/gac3d-baseline_res18-ctneck_1xb8-70e_kitti-mono3d',
                             SMALL + evaluator, data=data)
-    options = input_size((640, 192), 'train_dataloader.dataset.pipeline.4',
-                         'test_dataloader.dataset.pipeline.1')
+    options = input_size(baseline, (640, 192), 'train_dataloader.dataset.pipeline',
+                         'test_dataloader.dataset.pipeline')
     metrics = run_test(baseline, run_train(baseline, tmp_path / 'baseline_train',
                                            options=options),
                        tmp_path / 'baseline_test', options=options)
@@ -56,8 +55,8 @@ def test_kitti_configs_on_the_real_kitti_frames(upstream_testdata, tmp_path):
                      indices=[0])
     e2e = write_config(tmp_path / 'e2e.py', 'GAC3D/gac3d-e2e_res18-ctneck_1xb8-70e_kitti-mono3d',
                        SMALL + evaluator, batch=1, data=data, train_data=e2e_train)
-    options = input_size((640, 192), 'train_dataloader.dataset.pipeline.6',
-                         'test_dataloader.dataset.pipeline.1')
+    options = input_size(e2e, (640, 192), 'train_dataloader.dataset.pipeline',
+                         'test_dataloader.dataset.pipeline')
     metrics = run_test(e2e, run_train(e2e, tmp_path / 'e2e_train', options=options),
                        tmp_path / 'e2e_test', options=options)
     assert 0.0 <= metrics[KITTI_PREFIX + 'Car_3D_AP40_moderate_strict'] <= 100.0

@@ -13,11 +13,10 @@ from mono3d_plugins.geometry.keypoints import (
     project_points,
     solve_center_from_keypoints,
 )
+from tests.support.cameras import KITTI_P2_000000
 
 # KITTI-like synthetic camera: P2 of KITTI 000000 (translation column included).
-P2 = torch.tensor([[707.0493, 0.0, 604.0814, 45.75831],
-                   [0.0, 707.0493, 180.5066, -0.3454157],
-                   [0.0, 0.0, 1.0, 0.004981016]], dtype=torch.float64)
+P2 = torch.tensor(KITTI_P2_000000, dtype=torch.float64)
 H_CAM = 1.65
 
 
@@ -98,7 +97,7 @@ def test_refine_is_the_stated_ridge_problem():
     dims, yaw = boxes[:, 3:6], boxes[:, 6]
     centers, z_suggest = GroundGuide().refine(noisy, dims, yaw, P2, H_CAM)
     v = noisy[:, 9, 1]
-    fy, cy, ty, p23 = 707.0493, 180.5066, -0.3454157, 0.004981016
+    (fy, cy, ty), p23 = KITTI_P2_000000[1][1:], KITTI_P2_000000[2][3]
     torch.testing.assert_close(z_suggest, ((fy * H_CAM + ty - v * p23) / (v - cy)).clamp(0, 75))
     lam = 0.5 * torch.exp(-(v.clamp(170, 380) - 170) / 210)
     lam_mat = torch.diag_embed(torch.stack([0 * lam, lam, 0.0025 * lam], -1))

@@ -7,11 +7,10 @@ import torch
 from mono3d_plugins.geometry.ground_plane import camera_height_from_extrinsics, ground_depth_per_row
 from mono3d_plugins.geometry.intrinsics import CameraInputError
 from mono3d_plugins.geometry.keypoints import project_points
+from tests.support.cameras import KITTI_P2_000000, KITTI_P2_000007
 
-P2 = [[707.0493, 0.0, 604.0814, 45.75831],
-      [0.0, 707.0493, 180.5066, -0.3454157],
-      [0.0, 0.0, 1.0, 0.004981016]]
-K = [[721.5377, 0.0, 609.5593], [0.0, 721.5377, 172.854], [0.0, 0.0, 1.0]]
+P2 = KITTI_P2_000000
+K = [row[:3] for row in KITTI_P2_000007[:3]]
 
 
 def ground_points(height, n=40, seed=0):

@@ -17,12 +17,11 @@ from mono3d_plugins.geometry.keypoints import (
     wrap_to_pi,
     yaw_to_alpha,
 )
+from tests.support.cameras import KITTI_P2_000000, KITTI_P2_000007
 
-# KITTI 000000 P2 (3x4): the last column is (f_x t_x, f_y t_y, t_z).
-P2 = [[707.0493, 0.0, 604.0814, 45.75831],
-      [0.0, 707.0493, 180.5066, -0.3454157],
-      [0.0, 0.0, 1.0, 0.004981016]]
-K = [[721.5377, 0.0, 609.5593], [0.0, 721.5377, 172.854], [0.0, 0.0, 1.0]]
+# KITTI 000000 P2 (3x4): the last column is (f_x t_x, f_y t_y, t_z); K of 000007.
+P2 = KITTI_P2_000000
+K = [row[:3] for row in KITTI_P2_000007[:3]]
 
 
 def random_boxes(n, seed=0, dtype=torch.float64, z_range=(5.0, 60.0)):

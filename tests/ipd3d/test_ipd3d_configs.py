@@ -15,8 +15,7 @@ import mono3d_plugins
 from mono3d_plugins.cli.mm_tools import package_config
 from mono3d_plugins.ipd3d import NUSCENES_CLASS_GROUPS
 from mono3d_plugins.ipd3d.ipd3d_head import SMOKE_HEAD_DEFAULTS
-
-from .test_ipd3d_detector import fixed_prediction_detector
+from tests.support.ipd3d_models import fixed_prediction_detector
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIR = ROOT / 'projects' / 'IPD3D' / 'configs'

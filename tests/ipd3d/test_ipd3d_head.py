@@ -364,7 +364,7 @@ def _real_samples(dataset_cfg):
 
 def test_upstream_pipeline_on_real_kitti_frames(upstream_testdata, tmp_path, smoke_cfg):
     """Metas exactly as upstream's pipeline + Det3DDataPreprocessor write them."""
-    from mono3d_plugins.datasets import write_kitti_mono3d_infos
+    from tests.support.upstream_samples import write_kitti_mono3d_infos
     spec = write_kitti_mono3d_infos(tmp_path, upstream_testdata)
     samples = _real_samples(dict(
         type='KittiDataset', data_root=spec['data_root'], ann_file=spec['ann_file'],
@@ -392,7 +392,7 @@ def test_upstream_pipeline_on_real_kitti_frames(upstream_testdata, tmp_path, smo
 
 def test_upstream_pipeline_on_real_nuscenes_camera(upstream_testdata, tmp_path, smoke_cfg):
     """The default head (six groups, ORC) on the real CAM_BACK_LEFT sample (9-D boxes, 3x3 K)."""
-    from mono3d_plugins.datasets import write_nuscenes_mono3d_infos
+    from tests.support.upstream_samples import write_nuscenes_mono3d_infos
     spec = write_nuscenes_mono3d_infos(tmp_path, upstream_testdata)
     samples = _real_samples(dict(
         type='NuScenesDataset', data_root=spec['data_root'], ann_file=spec['ann_file'],

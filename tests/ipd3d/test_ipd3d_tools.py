@@ -10,9 +10,8 @@ from mmengine.config import Config
 
 from mono3d_plugins import synthetic
 from mono3d_plugins.cli.mm_tools import package_config
-from mono3d_plugins.datasets import write_kitti_mono3d_infos, write_nuscenes_mono3d_infos
-
-from ..tool_runs import input_size, run_test, run_train, write_config
+from tests.support.tool_runs import input_size, run_test, run_train, write_config
+from tests.support.upstream_samples import write_kitti_mono3d_infos, write_nuscenes_mono3d_infos
 
 pytestmark = pytest.mark.slow
 
@@ -37,9 +36,9 @@ def synth_root(tmp_path_factory):
 def test_cpu_pair_trains_on_the_front_camera_and_tests_on_both(synth_root, tmp_path, base, body):
     cfg = write_config(tmp_path / 'cfg.py', f'IPD3D/{base}', body)
     env = {'MONO3D_SYNTH_ROOT': f'{synth_root}/'}
-    options = input_size((320, 180), 'train_dataloader.dataset.pipeline.3',
-                         'test_dataloader.dataset.datasets.0.pipeline.1',
-                         'test_dataloader.dataset.datasets.1.pipeline.1')
+    options = input_size(cfg, (320, 180), 'train_dataloader.dataset.pipeline',
+                         'test_dataloader.dataset.datasets.0.pipeline',
+                         'test_dataloader.dataset.datasets.1.pipeline')
     checkpoint = run_train(cfg, tmp_path / 'train', env, options)
     metrics = run_test(cfg, checkpoint, tmp_path / 'test', env, options)
     for camera in ('front', 'rear'):
@@ -60,8 +59,8 @@ def test_kitti_config_on_the_real_kitti_frames(upstream_testdata, tmp_path):
     body = NO_DOWNLOAD_NO_DCN + f"test_evaluator = dict(ann_file={data['ann_file']!r})\n"
     cfg = write_config(tmp_path / 'cfg.py', 'IPD3D/ipd3d_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d',
                        body, data=data)
-    options = input_size((640, 192), 'train_dataloader.dataset.pipeline.4',
-                         'test_dataloader.dataset.pipeline.1')
+    options = input_size(cfg, (640, 192), 'train_dataloader.dataset.pipeline',
+                         'test_dataloader.dataset.pipeline')
     metrics = run_test(cfg, run_train(cfg, tmp_path / 'train', options=options),
                        tmp_path / 'test', options=options)
     prefix = 'Kitti metric/pred_instances_3d/KITTI/'
@@ -79,8 +78,8 @@ def test_nuscenes_training_and_zero_shot_kitti_test(upstream_testdata, tmp_path)
     body = NO_DOWNLOAD_NO_DCN + "test_evaluator = [dict(type='CameraGroupMetric')]\n"
     cfg = write_config(tmp_path / 'nus.py', 'IPD3D/ipd3d_dla34_dlaneck_gn-all_8xb4-24e_nus-mono3d',
                        body, batch=1, data=data)
-    options = input_size((448, 256), 'train_dataloader.dataset.pipeline.3',
-                         'test_dataloader.dataset.pipeline.1')
+    options = input_size(cfg, (448, 256), 'train_dataloader.dataset.pipeline',
+                         'test_dataloader.dataset.pipeline')
     checkpoint = run_train(cfg, tmp_path / 'train', options=options)
     metrics = run_test(cfg, checkpoint, tmp_path / 'test', options=options)
     assert metrics['CameraGroup/front_side/num_images'] == 1
@@ -101,7 +100,8 @@ def test_nuscenes_training_and_zero_shot_kitti_test(upstream_testdata, tmp_path)
                              data=kitti)
     # half of both configs' inputs: the same network-input virtual focal (Phi unchanged)
     metrics = run_test(zero_shot, checkpoint, tmp_path / 'zero_shot',
-                       options=input_size((640, 192), 'test_dataloader.dataset.pipeline.1'))
+                       options=input_size(zero_shot, (640, 192),
+                                          'test_dataloader.dataset.pipeline'))
     prefix = 'Kitti metric/pred_instances_3d/KITTI/'
     for name in ('Car_BEV_AP40_easy_strict', 'Car_BEV_AP40_moderate_strict',
                  'Car_BEV_AP40_hard_strict', 'Car_3D_AP40_moderate_strict'):

@@ -10,8 +10,7 @@ from mmengine.structures import InstanceData
 
 from mono3d_plugins.geometry import CameraInputError, apply_affine
 from mono3d_plugins.ipd3d import IPD_META_KEYS
-
-from .test_transforms import LOAD, PACK_KEYS, kitti_dataset
+from tests.support.upstream_samples import LOAD, PACK_KEYS, kitti_dataset
 
 IMG_SCALE = (1280, 384)  # SMOKE's AffineResize output (W, H); stride-4 map 320 x 96
 KITTI_P2 = [[721.54, 0, 609.56, 44.86], [0, 721.54, 172.85, 0.22], [0, 0, 1, 0.0027],

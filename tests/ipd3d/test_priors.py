@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from mono3d_plugins.cli.ipd3d_priors import main as priors_main
-from mono3d_plugins.datasets import write_nuscenes_mono3d_infos
 from mono3d_plugins.ipd3d import compute_smoke_priors, smoke_coder_config
+from tests.support.upstream_samples import write_nuscenes_mono3d_infos
 
 CATEGORIES = {'car': 0, 'truck': 1, 'pedestrian': 2, 'DontCare': -1}
 

@@ -5,31 +5,13 @@ import numpy as np
 import pytest
 import torch
 from mmcv.transforms import Compose
-from mmdet3d.registry import DATASETS, TRANSFORMS
+from mmdet3d.registry import TRANSFORMS
 from mmdet3d.structures import CameraInstance3DBoxes
 
 import mono3d_plugins.ipd3d  # noqa: F401  (registers VirtualCameraTransform)
-from mono3d_plugins.datasets import write_kitti_mono3d_infos
 from mono3d_plugins.geometry import CameraInputError, apply_affine
 from mono3d_plugins.ipd3d import IPD_META_KEYS
-
-LOAD = [dict(type='LoadImageFromFileMono3D'),
-        dict(type='LoadAnnotations3D', with_bbox=True, with_label=True, with_bbox_3d=True,
-             with_label_3d=True, with_bbox_depth=True)]
-PACK_KEYS = ['img', 'gt_bboxes', 'gt_bboxes_labels', 'gt_bboxes_3d', 'gt_labels_3d',
-             'centers_2d', 'depths']
-
-
-def kitti_dataset(upstream_testdata, tmp_path, pipeline):
-    """The two real KITTI frames as ``KittiDataset(load_type='fov_image_based')`` samples."""
-    tmp_path.mkdir(parents=True, exist_ok=True)
-    spec = write_kitti_mono3d_infos(tmp_path, upstream_testdata)
-    return DATASETS.build(dict(
-        type='KittiDataset', data_root=spec['data_root'], ann_file=spec['ann_file'],
-        data_prefix=spec['data_prefix'], pipeline=pipeline, load_type='fov_image_based',
-        modality=dict(use_lidar=False, use_camera=True), box_type_3d='Camera',
-        metainfo=dict(classes=['Pedestrian', 'Cyclist', 'Car']), test_mode=False,
-        filter_empty_gt=False))
+from tests.support.upstream_samples import LOAD, PACK_KEYS, kitti_dataset
 
 
 def project(cam2img, points):

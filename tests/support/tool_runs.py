@@ -6,6 +6,10 @@ import math
 import re
 from pathlib import Path
 
+from mmdet3d.datasets.transforms import AffineResize
+from mmdet3d.registry import TRANSFORMS
+from mmengine.config import Config
+
 from mono3d_plugins.cli.mm_tools import run_tool
 
 BUDGET = """
@@ -35,9 +39,24 @@ def write_config(path: Path, base: str, body: str, batch: int = 2, data: dict = 
     return path
 
 
-def input_size(size, *pipelines):
-    """``--cfg-options`` that set the AffineResize of each ``'<pipeline key>.<index>'``."""
-    return ['--cfg-options'] + [f'{key}.img_scale=({size[0]},{size[1]})' for key in pipelines]
+def input_size(cfg: Path, size, *pipelines):
+    """``--cfg-options`` that set the ``AffineResize`` (or subclass) of each pipeline of ``cfg``.
+
+    ``pipelines`` are dotted keys of the resolved config (``'train_dataloader.dataset.pipeline'``,
+    ``'test_dataloader.dataset.datasets.0.pipeline'``); the step is found by its type, so the
+    options follow the shipped pipelines whatever their order.
+    """
+    resolved = Config.fromfile(str(cfg))
+    options = []
+    for key in pipelines:
+        steps = resolved
+        for part in key.split('.'):
+            steps = steps[int(part)] if part.isdigit() else steps[part]
+        index = [i for i, step in enumerate(steps)
+                 if issubclass(TRANSFORMS.get(step['type']), AffineResize)]
+        assert len(index) == 1, f'{cfg}: {key} has {len(index)} AffineResize steps'
+        options.append(f'{key}.{index[0]}.img_scale=({size[0]},{size[1]})')
+    return ['--cfg-options'] + options
 
 
 def run_train(cfg: Path, work_dir: Path, env=None, options=()) -> Path:

@@ -1,8 +1,10 @@
 """The real KITTI / nuScenes samples of mmdet3d's test data, made loadable for mono 3D.
 
-The samples live in ``../shared/upstream_testdata`` (override with the
-environment variable ``MONO3D_UPSTREAM_TESTDATA``) and are read in place, never
-copied. Their infos are not directly usable by monocular pipelines:
+The samples live in ``shared/upstream_testdata`` beside the checkout or one of its
+parents (override with the environment variable ``MONO3D_UPSTREAM_TESTDATA``) and are
+read in place, never copied; without them the tests that need them skip (the
+``upstream_testdata`` fixture of ``tests/conftest.py``). Their infos are not directly
+usable by monocular pipelines:
 
 - KITTI ``kitti_infos_train.pkl`` (frame 000000) has no ``cam_instances``; frame
   000007 exists only in the old COCO-style ``kitti_infos_mono3d.coco.json``.
@@ -20,8 +22,16 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
+from mmdet3d.registry import DATASETS
 
 ENV_VAR = 'MONO3D_UPSTREAM_TESTDATA'
+#: Loading steps of upstream's mono 3D pipelines, and the keys they pack.
+LOAD = [dict(type='LoadImageFromFileMono3D'),
+        dict(type='LoadAnnotations3D', with_bbox=True, with_label=True, with_bbox_3d=True,
+             with_label_3d=True, with_bbox_depth=True)]
+PACK_KEYS = ['img', 'gt_bboxes', 'gt_bboxes_labels', 'gt_bboxes_3d', 'gt_labels_3d',
+             'centers_2d', 'depths']
+
 KITTI_CLASSES = ('Pedestrian', 'Cyclist', 'Car')
 NUSCENES_CLASSES = ('car', 'truck', 'trailer', 'bus', 'construction_vehicle', 'bicycle',
                     'motorcycle', 'pedestrian', 'traffic_cone', 'barrier')
@@ -32,19 +42,17 @@ NUSCENES_BACK_LEFT = ('samples/CAM_BACK_LEFT/'
 def find_upstream_testdata() -> Optional[Path]:
     """Locate the upstream test data folder, or return None.
 
-    Order: ``$MONO3D_UPSTREAM_TESTDATA``; then ``shared/upstream_testdata`` beside
-    the current directory or any of its parents, or beside any parent of this
-    package (a source checkout next to ``shared/``).
+    Order: ``$MONO3D_UPSTREAM_TESTDATA``; then ``shared/upstream_testdata`` beside the
+    checkout or beside any of its parents (the working directory plays no part).
     """
     env = os.environ.get(ENV_VAR)
     if env:
         return Path(env) if Path(env).is_dir() else None
-    starts = [Path.cwd().resolve(), Path(__file__).resolve().parent]
-    for start in starts:
-        for parent in (start, *start.parents):
-            candidate = parent / 'shared' / 'upstream_testdata'
-            if candidate.is_dir():
-                return candidate
+    checkout = Path(__file__).resolve().parents[2]
+    for parent in checkout.parents:
+        candidate = parent / 'shared' / 'upstream_testdata'
+        if candidate.is_dir():
+            return candidate
     return None
 
 
@@ -199,3 +207,19 @@ def write_nuscenes_mono3d_infos(out_dir: os.PathLike,
         pickle.dump(infos, f)
     return dict(ann_file=str(ann_file), data_root=str(root),
                 data_prefix=dict(CAM_BACK_LEFT='samples/CAM_BACK_LEFT'))
+
+
+def kitti_dataset(upstream_testdata, tmp_path, pipeline, dataset_type='KittiDataset',
+                  use_lidar=False):
+    """The two real KITTI frames as ``KittiDataset(load_type='fov_image_based')`` samples
+    (``dataset_type`` a subclass; ``use_lidar`` also loads frame 000000's Velodyne scan)."""
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    spec = write_kitti_mono3d_infos(tmp_path, upstream_testdata)
+    data_prefix = spec['data_prefix']
+    if use_lidar:
+        data_prefix = dict(data_prefix, pts='training/velodyne')
+    return DATASETS.build(dict(
+        type=dataset_type, data_root=spec['data_root'], ann_file=spec['ann_file'],
+        data_prefix=data_prefix, pipeline=pipeline, load_type='fov_image_based',
+        modality=dict(use_lidar=use_lidar, use_camera=True), box_type_3d='Camera',
+        metainfo=dict(classes=list(KITTI_CLASSES)), test_mode=False, filter_empty_gt=False))
