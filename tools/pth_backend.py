@@ -39,16 +39,18 @@ def record_line(name: str, data: bytes) -> str:
 def add_pth(wheel_path: Path) -> None:
     """Rewrite ``wheel_path`` with ``mono3d_plugins.pth`` at its root, listed in RECORD.
 
-    The ``.dist-info`` files stay last, ``RECORD`` very last (PEP 427's recommendation).
+    The ``.dist-info`` files stay last, ``RECORD`` very last (PEP 427's recommendation). A
+    ``.pth`` already in the wheel (a stale ``build/lib`` of an older checkout) is replaced:
+    the source file is the one that counts.
     """
     data = SOURCE.read_bytes()
     with zipfile.ZipFile(wheel_path) as wheel:
-        entries = [(info, wheel.read(info)) for info in wheel.infolist()]
-    if any(info.filename == PTH for info, _ in entries):
-        return
+        entries = [(info, wheel.read(info)) for info in wheel.infolist()
+                   if info.filename != PTH]
     dist_info = [(i, d) for i, d in entries if '.dist-info/' in i.filename]
     record = next((i, d) for i, d in dist_info if i.filename.endswith('.dist-info/RECORD'))
-    rows = record[1].decode().rstrip('\n') + '\n' + record_line(PTH, data) + '\n'
+    rows = [row for row in record[1].decode().splitlines() if not row.startswith(PTH + ',')]
+    rows = '\n'.join(rows + [record_line(PTH, data)]) + '\n'
     tmp = wheel_path.with_name(wheel_path.name + '.tmp')
     with zipfile.ZipFile(tmp, 'w', zipfile.ZIP_DEFLATED) as out:
         for info, content in entries:

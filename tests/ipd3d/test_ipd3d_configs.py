@@ -20,7 +20,7 @@ from mono3d_plugins.cli.mm_tools import package_config
 from mono3d_plugins.ipd3d import NUSCENES_CLASS_GROUPS
 from mono3d_plugins.ipd3d.ipd3d_head import SMOKE_HEAD_DEFAULTS
 from mono3d_plugins.ipd3d.priors import smoke_coder_from_file
-from tests.support.ipd3d_models import fixed_prediction_detector
+from tests.support.ipd3d_models import blob_batch, fixed_prediction_detector
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIR = ROOT / 'projects' / 'IPD3D' / 'configs'
@@ -337,7 +337,6 @@ def test_zero_shot_class_mapping_hand_case():
         dict(car='Car', pedestrian='Pedestrian', bicycle='Cyclist')
     # through the detector: nuScenes car, pedestrian, bicycle, truck
     model, _ = fixed_prediction_detector(**cfg.model.test_cfg)
-    from .test_ipd3d_detector import blob_batch
     samples, imgs = blob_batch()
     with torch.no_grad():
         pred = model.predict(dict(imgs=imgs), samples)[0].pred_instances_3d
