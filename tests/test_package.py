@@ -1,4 +1,5 @@
 """The package as users meet it: the version gate, registration, config lookup, the wheel."""
+import json
 import subprocess
 import sys
 import zipfile
@@ -107,3 +108,45 @@ def test_wheel_ships_configs(tmp_path):
         assert cfg in names
     top_level = next(n for n in names if n.endswith('top_level.txt'))
     assert zipfile.ZipFile(wheel).read(top_level).decode().split() == ['mono3d_plugins']
+
+
+def _resized(pipeline, img_scale):
+    return [dict(step, img_scale=img_scale) if step['type'] == 'AffineResize' else step
+            for step in pipeline]
+
+
+def _without_depth_map(pipeline):
+    """GAC3D's steps as SMOKE's: no depth map, each depth-aware step as its plain one."""
+    plain = dict(RandomFlip3DWithDepth='RandomFlip3D', AffineResizeWithDepth='AffineResize',
+                 PackGAC3DInputs='Pack3DDetInputs')
+    return [dict(step, type=plain.get(step['type'], step['type'])) for step in pipeline
+            if step['type'] not in ('LoadDepthMap', 'RandomShiftScale')]
+
+
+def test_configs_that_cannot_inherit_the_pipelines_base_keep_its_pipelines(tmp_path,
+                                                                           monkeypatch):
+    """`_base_/pipelines/smoke-mono3d.py` is SMOKE's mono pipelines; configs with an upstream
+    base that defines `train_pipeline` (mmengine refuses a second base defining it) retype
+    them: the quickstart (upstream SMOKE), the IPD3D nuScenes config (nus-mono3d) and the
+    GAC3D KITTI config (kitti-mono3d, plus the depth map and RandomShiftScale). They must not
+    drift from the base."""
+    base = Config.fromfile(str(package_config('_base_/pipelines/smoke-mono3d.py')))
+    quickstart = Config.fromfile(QUICKSTART)
+    assert quickstart.train_pipeline == _resized(base.train_pipeline, (640, 192))
+    assert quickstart.test_pipeline == _resized(base.test_pipeline, (640, 192))
+
+    nus_classes = ['car', 'truck', 'trailer', 'bus', 'construction_vehicle', 'bicycle',
+                   'motorcycle', 'pedestrian', 'traffic_cone', 'barrier']
+    priors = tmp_path / 'priors.json'
+    priors.write_text(json.dumps(dict(classes=nus_classes, base_depth=[30.0, 15.0],
+                                      base_dims=[[1.0, 1.0, 1.0]] * len(nus_classes))))
+    monkeypatch.setenv('IPD3D_NUS_PRIORS', str(priors))
+    ipd3d = Config.fromfile(str(package_config('IPD3D/ipd3d_hourglass104_8xb4-24e_nus-mono3d.py')))
+    assert ipd3d.train_pipeline == _resized(base.train_pipeline, (896, 512))
+    assert ipd3d.test_pipeline == _resized(base.test_pipeline, (896, 512))
+
+    gac3d = Config.fromfile(
+        str(package_config('GAC3D/gac3d_res18-ctneck_1xb8-70e_kitti-mono3d.py')))
+    assert _without_depth_map(gac3d.train_pipeline) == base.train_pipeline
+    assert _without_depth_map(gac3d.test_pipeline) == base.test_pipeline
+    assert {'LoadDepthMap', 'RandomShiftScale'} <= {step.type for step in gac3d.train_pipeline}

@@ -4,23 +4,17 @@ _base_ = ['./gac3d_res18-ctneck_1xb8-70e_kitti-mono3d.py']
 
 model = dict(depth_guidance=None, bbox_head=dict(use_pac=False, ground_guide=None))
 
-backend_args = None
-img_scale = (1280, 384)
+# the GAC3D pipelines without the depth map: upstream SMOKE's KITTI pipelines
 train_pipeline = [
-    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
-    dict(type='LoadAnnotations3D', with_bbox=True, with_label=True, with_attr_label=False,
-         with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True),
-    dict(type='RandomFlip3D', flip_ratio_bev_horizontal=0.5),
-    dict(type='RandomShiftScale', shift_scale=(0.2, 0.4), aug_prob=0.3),
-    dict(type='AffineResize', img_scale=img_scale, down_ratio=4),
-    dict(type='Pack3DDetInputs',
-         keys=['img', 'gt_bboxes', 'gt_bboxes_labels', 'gt_bboxes_3d', 'gt_labels_3d',
-               'centers_2d', 'depths']),
+    dict(step, type=dict(RandomFlip3DWithDepth='RandomFlip3D',
+                         AffineResizeWithDepth='AffineResize',
+                         PackGAC3DInputs='Pack3DDetInputs').get(step.type, step.type))
+    for step in _base_.train_pipeline if step.type != 'LoadDepthMap'
 ]
 test_pipeline = [
-    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
-    dict(type='AffineResize', img_scale=img_scale, down_ratio=4),
-    dict(type='Pack3DDetInputs', keys=['img']),
+    dict(step, type=dict(AffineResizeWithDepth='AffineResize',
+                         PackGAC3DInputs='Pack3DDetInputs').get(step.type, step.type))
+    for step in _base_.test_pipeline if step.type != 'LoadDepthMap'
 ]
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 val_dataloader = dict(dataset=dict(pipeline=test_pipeline))

@@ -8,26 +8,18 @@ _base_ = ['./gac3d_res18-ctneck_1xb8-70e_kitti-mono3d.py']
 model = dict(depth_guidance=dict(type='DepthGuidance', mode='e2e', in_channels=256, stride=4,
                                  loss_depth=dict(type='mmdet.L1Loss', loss_weight=1.0)))
 
-backend_args = None
-img_scale = (1280, 384)
+# the GAC3D pipelines with the depth targets projected from the Velodyne points instead of a
+# depth map; testing needs no depth: the plain SMOKE test pipeline
 train_pipeline = [
     dict(type='LoadPointsFromFile', coord_type='LIDAR', load_dim=4, use_dim=4,
-         backend_args=backend_args),
-    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
-    dict(type='ProjectLidarDepth'),
-    dict(type='LoadAnnotations3D', with_bbox=True, with_label=True, with_attr_label=False,
-         with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True),
-    dict(type='RandomFlip3DWithDepth', flip_ratio_bev_horizontal=0.5),
-    dict(type='RandomShiftScale', shift_scale=(0.2, 0.4), aug_prob=0.3),
-    dict(type='AffineResizeWithDepth', img_scale=img_scale, down_ratio=4),
-    dict(type='PackGAC3DInputs',
-         keys=['img', 'gt_bboxes', 'gt_bboxes_labels', 'gt_bboxes_3d', 'gt_labels_3d',
-               'centers_2d', 'depths']),
+         backend_args=_base_.backend_args),
+    *(dict(type='ProjectLidarDepth') if step.type == 'LoadDepthMap' else step
+      for step in _base_.train_pipeline),
 ]
 test_pipeline = [
-    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
-    dict(type='AffineResize', img_scale=img_scale, down_ratio=4),
-    dict(type='Pack3DDetInputs', keys=['img']),
+    dict(step, type=dict(AffineResizeWithDepth='AffineResize',
+                         PackGAC3DInputs='Pack3DDetInputs').get(step.type, step.type))
+    for step in _base_.test_pipeline if step.type != 'LoadDepthMap'
 ]
 train_dataloader = dict(dataset=dict(
     pipeline=train_pipeline, data_prefix=dict(img='training/image_2', pts='training/velodyne'),

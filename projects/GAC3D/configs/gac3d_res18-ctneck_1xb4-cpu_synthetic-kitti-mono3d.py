@@ -10,29 +10,23 @@ _base_ = ['./gac3d_res18-ctneck_1xb8-70e_kitti-mono3d.py']
 data_root = '{{$MONO3D_SYNTH_ROOT:data/synthetic/}}'
 synth_camera = 'kitti'
 img_scale = (640, 192)
-backend_args = None
 
 model = dict(
     backbone=dict(init_cfg=None),
     neck=dict(num_deconv_filters=(128, 64, 64)),
     bbox_head=dict(in_channels=64, transfer_channels=None, feat_channels=64))
 
+# the KITTI config's pipelines without RandomShiftScale, at this input size, with the depth
+# maps where the synthetic world writes them (LoadDepthMap's defaults)
 train_pipeline = [
-    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
-    dict(type='LoadDepthMap'),
-    dict(type='LoadAnnotations3D', with_bbox=True, with_label=True, with_attr_label=False,
-         with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True),
-    dict(type='RandomFlip3DWithDepth', flip_ratio_bev_horizontal=0.5),
-    dict(type='AffineResizeWithDepth', img_scale=img_scale, down_ratio=4),
-    dict(type='PackGAC3DInputs',
-         keys=['img', 'gt_bboxes', 'gt_bboxes_labels', 'gt_bboxes_3d', 'gt_labels_3d',
-               'centers_2d', 'depths']),
+    dict(type='LoadDepthMap') if step.type == 'LoadDepthMap'
+    else dict(step, img_scale=img_scale) if step.type == 'AffineResizeWithDepth' else step
+    for step in _base_.train_pipeline if step.type != 'RandomShiftScale'
 ]
 test_pipeline = [
-    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
-    dict(type='LoadDepthMap'),
-    dict(type='AffineResizeWithDepth', img_scale=img_scale, down_ratio=4),
-    dict(type='PackGAC3DInputs', keys=['img']),
+    dict(type='LoadDepthMap') if step.type == 'LoadDepthMap'
+    else dict(step, img_scale=img_scale) if step.type == 'AffineResizeWithDepth' else step
+    for step in _base_.test_pipeline
 ]
 synth_data = dict(type='KittiMono3DDataset', data_root=data_root,
                   data_prefix=dict(img=f'images/{synth_camera}'))

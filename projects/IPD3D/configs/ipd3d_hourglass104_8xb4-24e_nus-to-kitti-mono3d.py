@@ -35,11 +35,10 @@ model = dict(
         pred_box_dim=None))  # KittiMetric: 7-D camera boxes
 
 kitti_root = 'data/kitti/'
-backend_args = None
+# the training config's test pipeline at KITTI's input size
 test_pipeline = [
-    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
-    dict(type='AffineResize', img_scale=kitti_img_scale, down_ratio=4),
-    dict(type='Pack3DDetInputs', keys=['img']),
+    dict(step, img_scale=kitti_img_scale) if step.type == 'AffineResize' else step
+    for step in _base_.test_pipeline
 ]
 test_dataloader = dict(
     batch_size=1,
@@ -58,10 +57,10 @@ test_dataloader = dict(
         metainfo=dict(classes=kitti_classes),
         test_mode=True,
         box_type_3d='Camera',
-        backend_args=backend_args))
+        backend_args=_base_.backend_args))
 val_dataloader = test_dataloader
 test_evaluator = [
     dict(type='KittiMetric', ann_file=kitti_root + 'kitti_infos_val.pkl', metric='bbox',
-         backend_args=backend_args)
+         backend_args=_base_.backend_args)
 ]
 val_evaluator = test_evaluator

@@ -8,10 +8,17 @@ _base_ = ['./smoke_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py']
 
 virtual_camera = dict(type='VirtualCameraTransform', virtual_focal=1000.0,
                       center='image_center')
-# the baseline's pipelines with the virtual camera right after loading, before flip and
-# resize (mmengine binds `_base_` to the base config while it runs this file)
-train_pipeline = [*_base_.train_pipeline[:2], virtual_camera, *_base_.train_pipeline[2:]]
-test_pipeline = [*_base_.test_pipeline[:1], virtual_camera, *_base_.test_pipeline[1:]]
+# the baseline's pipelines with the virtual camera right after loading (the annotations in
+# training, the image in testing), before flip and resize (mmengine binds `_base_` to the
+# base config while it runs this file)
+train_pipeline = [
+    out for step in _base_.train_pipeline
+    for out in ((step, virtual_camera) if step.type == 'LoadAnnotations3D' else (step, ))
+]
+test_pipeline = [
+    out for step in _base_.test_pipeline
+    for out in ((step, virtual_camera) if step.type == 'LoadImageFromFileMono3D' else (step, ))
+]
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 val_dataloader = dict(dataset=dict(pipeline=test_pipeline))
 test_dataloader = dict(dataset=dict(datasets=[dict(pipeline=test_pipeline),

@@ -2,9 +2,10 @@
 # miniature): upstream SMOKE (SMOKEMono3D + SMOKEMono3DHead + SMOKECoder with its KITTI
 # priors, which the synthetic KITTI-class sizes follow), ResNet-18 + mmdet's CenterNet
 # deconvolution neck without DCN (the package's CPU model base
-# `mono3d_plugins::_base_/models/smoke_res18-ctneck.py`), 512 x 288 input, trained
-# on the synthetic world's nuScenes FRONT camera (1600 x 900, f = 1266 px) and tested on
-# the front and the REAR camera (1600 x 900, f = 809 px), whose focal length it never saw.
+# `_base_/models/smoke_res18-ctneck.py`), SMOKE's pipelines (`_base_/pipelines/smoke-mono3d.py`)
+# at a 512 x 288 input, trained on the synthetic world's nuScenes FRONT camera (1600 x 900,
+# f = 1266 px) and tested on the front and the REAR camera (1600 x 900, f = 809 px), whose
+# focal length it never saw.
 # `./ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py` is this config + IPD only.
 #
 # Data: mono3d_plugins.synthetic (KITTI taxonomy; per-camera KITTI-style infos loaded by
@@ -14,8 +15,11 @@
 # Validation: front camera, KittiMetric + CameraGroupMetric. Test (tools/test.py): front
 # and rear val images together, CameraGroupMetric per camera (AP, ATE / ASE / AOE, depth
 # errors).
-_base_ = ['mono3d_plugins::_base_/models/smoke_res18-ctneck.py',
-          'mmdet3d::_base_/default_runtime.py']
+# `./_base_` links the package's configs/_base_ (mono3d_plugins::_base_): a relative base,
+# unlike a `mono3d_plugins::` one, adds no `_scope_` tag to the dicts it brings.
+_base_ = ['./_base_/models/smoke_res18-ctneck.py',
+          'mmdet3d::_base_/default_runtime.py',
+          './_base_/pipelines/smoke-mono3d.py']
 custom_imports = dict(imports=['mono3d_plugins'], allow_failed_imports=False)
 
 data_root = '{{$MONO3D_SYNTH_ROOT:data/synthetic/}}'
@@ -25,28 +29,20 @@ input_modality = dict(use_lidar=False, use_camera=True)
 camera_groups = dict(front=['nus_front'], rear=['nus_rear'])
 img_scale = (512, 288)
 
-backend_args = None
+# the package's SMOKE pipelines at this input size
 train_pipeline = [
-    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
-    dict(type='LoadAnnotations3D', with_bbox=True, with_label=True, with_attr_label=False,
-         with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True),
-    dict(type='RandomFlip3D', flip_ratio_bev_horizontal=0.5),
-    dict(type='AffineResize', img_scale=img_scale, down_ratio=4),
-    dict(type='Pack3DDetInputs',
-         keys=['img', 'gt_bboxes', 'gt_bboxes_labels', 'gt_bboxes_3d', 'gt_labels_3d',
-               'centers_2d', 'depths']),
+    dict(step, img_scale=img_scale) if step.type == 'AffineResize' else step
+    for step in _base_.train_pipeline
 ]
 test_pipeline = [
-    dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
-    dict(type='AffineResize', img_scale=img_scale, down_ratio=4),
-    dict(type='Pack3DDetInputs', keys=['img']),
+    dict(step, img_scale=img_scale) if step.type == 'AffineResize' else step
+    for step in _base_.test_pipeline
 ]
-
 
 front_val = dict(type='KittiMono3DDataset', data_root=data_root,
                  ann_file='nus_front_infos_val.pkl', data_prefix=dict(img='images/nus_front'),
                  pipeline=test_pipeline, modality=input_modality, metainfo=metainfo,
-                 test_mode=True, box_type_3d='Camera', backend_args=backend_args)
+                 test_mode=True, box_type_3d='Camera', backend_args=_base_.backend_args)
 rear_val = dict(front_val, ann_file='nus_rear_infos_val.pkl',
                 data_prefix=dict(img='images/nus_rear'))
 train_dataloader = dict(
@@ -67,7 +63,7 @@ test_dataloader = dict(val_dataloader,
                        dataset=dict(type='ConcatDataset', datasets=[front_val, rear_val]))
 val_evaluator = [
     dict(type='KittiMetric', ann_file=data_root + 'nus_front_infos_val.pkl', metric='bbox',
-         backend_args=backend_args),
+         backend_args=_base_.backend_args),
     dict(type='CameraGroupMetric', camera_groups=camera_groups, with_all=False),
 ]
 test_evaluator = [dict(type='CameraGroupMetric', camera_groups=camera_groups, with_all=False)]
