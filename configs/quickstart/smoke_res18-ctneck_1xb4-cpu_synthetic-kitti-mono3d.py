@@ -36,6 +36,9 @@ model = dict(
     bbox_head=dict(in_channels=64, feat_channels=64, cls_branch=(128, ),
                    reg_branch=((128, ), )))
 
+# SMOKE's pipelines of `_base_/pipelines/smoke-mono3d.py` at 640 x 192, written out: the
+# upstream SMOKE base defines `train_pipeline`, and mmengine refuses a second base defining
+# it (tests/test_package.py keeps the two equal)
 backend_args = None
 train_pipeline = [
     dict(type='LoadImageFromFileMono3D', backend_args=backend_args),

@@ -44,6 +44,10 @@ model = dict(
     train_cfg=None,
     test_cfg=dict(topk=100, local_maximum_kernel=3, score_thr=0.05))
 
+# SMOKE's KITTI pipelines (the package's `_base_/pipelines/smoke-mono3d.py` + RandomShiftScale)
+# with the depth map loaded and carried through flip and resize, written out: kitti-mono3d.py
+# defines `train_pipeline`, and mmengine refuses a second base defining it
+# (tests/test_package.py keeps the two equal)
 train_pipeline = [
     dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
     dict(type='LoadDepthMap', depth_prefix=depth_prefix, data_root=data_root),

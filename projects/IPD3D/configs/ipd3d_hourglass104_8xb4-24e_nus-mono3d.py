@@ -105,6 +105,9 @@ model = dict(
     test_cfg=dict(topk=100, local_maximum_kernel=3, max_per_img=100, score_thr=0.25,
                   pred_box_dim=9))
 
+# SMOKE's pipelines of the package's `_base_/pipelines/smoke-mono3d.py` at 896 x 512, written
+# out: nus-mono3d.py defines `train_pipeline`, and mmengine refuses a second base defining it
+# (tests/test_package.py keeps the two equal)
 backend_args = None
 train_pipeline = [
     dict(type='LoadImageFromFileMono3D', backend_args=backend_args),
