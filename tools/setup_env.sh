@@ -60,6 +60,20 @@ say "installing mmdet 3.3.0, mmdet3d 1.4.0 and mono3d_plugins[test] (editable)"
 # pkg_resources, removed in setuptools 81.
 "${PIP[@]}" install -q "mmengine==0.10.7" "mmdet==3.3.0" "mmdet3d==1.4.0" -e "$ROOT[test]" \
   "numpy==1.26.4" "setuptools==80.9.0"
+
+# mim (`mim train mmdet3d CFG`): openmim pulls openxlab, which pins setuptools~=60.2.0 and so
+# downgrades it below torch 2.13's >= 77.0.3 and this package's needs; mim itself works with
+# setuptools 80.9.0, so it is re-pinned right after. `pip check` may then only report
+# openxlab's own pin (openxlab serves mim's dataset downloads, not train / test).
+say "installing openmim 0.3.9 and re-pinning setuptools 80.9.0 (openxlab pins ~=60.2.0)"
+"${PIP[@]}" install -q "openmim==0.3.9"
+"${PIP[@]}" install -q "setuptools==80.9.0"
+conflicts="$("${PIP[@]}" check 2>&1 | grep -v '^openxlab ' | grep -v 'No broken requirements' || true)"
+if [[ -n "$conflicts" ]]; then
+  say "pip check reports conflicts beyond openxlab's setuptools pin:"
+  echo "$conflicts"
+  exit 1
+fi
 "$PY" -c 'import mono3d_plugins, mmdet3d; print("mono3d_plugins", mono3d_plugins.__version__, "on mmdet3d", mmdet3d.__version__)'
 echo "$want" > "$STAMP"
 say "done"

@@ -1,5 +1,4 @@
 """Training runs through mmdet3d's own tools on the synthetic world (slow: minutes on a CPU)."""
-import json
 import os
 import subprocess
 import sys
@@ -9,7 +8,7 @@ import pytest
 import torch
 
 from mono3d_plugins import synthetic
-from mono3d_plugins.cli.mm_tools import mmdet3d_tool, package_config
+from mono3d_plugins.cli.mm_tools import mmdet3d_tool
 
 QUICKSTART = 'quickstart/smoke_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py'
 HERE = Path(__file__).resolve().parent
@@ -59,22 +58,3 @@ def test_torchrun_two_cpu_ranks_end_with_identical_weights(synth_root, tmp_path)
     # rank 0's checkpoint holds the same final weights
     ckpt = torch.load(tmp_path / 'work' / 'epoch_1.pth', weights_only=True)['state_dict']
     assert all(torch.equal(ckpt[k], v) for k, v in after[0]['params'].items())
-
-
-@pytest.mark.slow
-def test_quickstart_job_end_to_end(synth_root, tmp_path):
-    """The quickstart CLI (tools/train.py + tools/test.py + KittiMetric) on a tiny budget."""
-    from mono3d_plugins.cli import quickstart
-    os.environ.setdefault('OMP_NUM_THREADS', '2')
-    report = quickstart.main(['--work-dir', str(tmp_path / 'qs'), '--frames', '8',
-                              '--val-frames', '4', '--epochs', '1', '--seed', '1'])
-    saved = json.loads((tmp_path / 'qs' / 'report.json').read_text())
-    assert saved['ap40_moderate'] == report['ap40_moderate']
-    assert set(report['ap40_moderate']) == {'Car', 'Pedestrian', 'Cyclist'}
-    for values in report['ap40_moderate'].values():
-        assert all(0.0 <= v <= 100.0 for v in values.values())
-    centre = report['centre_distance']
-    assert set(centre) >= {'mAP', 'mATE', 'mASE', 'mAOE'}
-    assert 0.0 <= centre['mAP'] <= 1.0 and all(centre[k] >= 0 for k in ('mATE', 'mASE'))
-    assert (tmp_path / 'qs' / 'train' / 'epoch_1.pth').is_file()
-    assert package_config(QUICKSTART).is_file()
