@@ -11,8 +11,9 @@ export MONO3D_WHEEL_CACHE ?= $(HOME)/.cache/mono3d_plugins/wheels
 setup:
 	@bash tools/setup_env.sh
 
+# QUICKSTART_ARGS: more mono3d-quickstart options, e.g. --copy-report-to docs/quickstart
 quickstart: setup
-	$(PY) -m mono3d_plugins.cli.quickstart --work-dir work_dirs/quickstart
+	$(PY) -m mono3d_plugins.cli.quickstart --work-dir work_dirs/quickstart $(QUICKSTART_ARGS)
 
 test: setup
 	$(VENV)/bin/ruff check .

@@ -11,7 +11,7 @@
 #   neck without DCN (mmcv's CPU DCN is very slow), 64-channel SMOKE branches, no ImageNet
 #   weights (none offline); one class group (KITTI classes); enlarged positives
 #   (min_radius 2, IPD3D Table II row 2).
-# - Input 512 x 160 (scale 0.41 of the 1242 x 375 camera), batch 8, Adam lr 2.5e-3 with a
+# - Input 384 x 128 (scale 0.31 of the 1242 x 375 camera), batch 8, Adam lr 2.5e-3 with a
 #   warm-up and a cosine decay over the run, no flip augmentation beyond SMOKE's.
 #
 # Data: mono3d-quickstart writes it; or `mono3d-synth --out data/synthetic --cameras kitti`
@@ -24,7 +24,7 @@ synth_camera = 'kitti'
 class_names = ['Pedestrian', 'Cyclist', 'Car']
 metainfo = dict(classes=class_names)
 input_modality = dict(use_lidar=False, use_camera=True)
-img_scale = (512, 160)
+img_scale = (384, 128)
 virtual_focal = 721.5377
 
 model = dict(
@@ -67,7 +67,7 @@ meta_keys = ('img_path', 'ori_shape', 'img_shape', 'lidar2img', 'depth2img', 'ca
              'sample_idx', 'pcd_scale_factor', 'pcd_rotation', 'pcd_rotation_angle',
              'lidar_path', 'transformation_3d_flow', 'trans_mat', 'affine_aug',
              'sweep_img_metas', 'ori_cam2img', 'cam2global', 'crop_offset', 'img_crop_offset',
-             'resized_2d_points', 'lidar2cam', 'ori_lidar2img', 'num_ref_frames',
+             'resize_img_shape', 'lidar2cam', 'ori_lidar2img', 'num_ref_frames',
              'num_views', 'ego2global', 'axis_align_matrix', 'ipd_affine')
 virtual_camera = dict(type='VirtualCameraTransform', virtual_focal=virtual_focal,
                       center='principal_point')
@@ -120,7 +120,7 @@ param_scheduler = [
     dict(type='CosineAnnealingLR', by_epoch=True, begin=0, end=max_epochs, eta_min=5e-5,
          convert_to_iter_based=True),
 ]
-optim_wrapper = dict(_delete_=True, type='OptimWrapper',
+optim_wrapper = dict(type='OptimWrapper',
                      optimizer=dict(type='Adam', lr=2.5e-3), clip_grad=dict(max_norm=35.0))
 
 default_hooks = dict(logger=dict(type='LoggerHook', interval=10),

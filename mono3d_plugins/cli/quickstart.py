@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--model', choices=sorted(MODELS), default='ipd3d',
                         help='; '.join(f'{k}: {v[1]}' for k, v in MODELS.items())
                         + ' (default ipd3d)')
-    parser.add_argument('--frames', type=int, default=600, help='training frames (default 600)')
+    parser.add_argument('--frames', type=int, default=400, help='training frames (default 400)')
     parser.add_argument('--val-frames', type=int, default=60,
                         help='held-out frames per camera (default 60)')
     parser.add_argument('--epochs', type=int, default=6, help='training epochs (default 6)')
@@ -326,6 +326,12 @@ def fmt(value, spec='.2f') -> str:
     return '-' if value is None else format(value, spec)
 
 
+def ratio(depth: dict) -> str:
+    if depth['median_ratio'] is None:
+        return '(no car matched) x'
+    return f'{depth["median_ratio"]:.2f}x'
+
+
 def write_report(work_dir: Path, report: dict) -> str:
     cams = report['cameras']
     train, unseen = cams[TRAIN_CAMERA], cams[UNSEEN_CAMERA]
@@ -337,9 +343,9 @@ def write_report(work_dir: Path, report: dict) -> str:
         f'{setup["model_description"]} trained for {report["times"]["train_s"] / 60:.1f} min '
         f'on a 2-core CPU finds the cars of held-out frames of its training camera with Car '
         f'2D AP40 (moderate) {fmt(t_car["2D"], ".1f")} and places matched cars at a median '
-        f'{fmt(t_d["median_ratio"])}x their true depth; on a camera it never saw (same mount, '
+        f'{ratio(t_d)} their true depth; on a camera it never saw (same mount, '
         f'f = {setup["unseen_focal"]:.0f} px instead of 721.5 px) it reaches '
-        f'{fmt(u_car["2D"], ".1f")} and {fmt(u_d["median_ratio"])}x. In the pictures below '
+        f'{fmt(u_car["2D"], ".1f")} and {ratio(u_d)}. In the pictures below '
         'green boxes are the ground truth and coloured boxes its detections.', '']
     lines += ['## Numbers (held-out frames)', '',
               '| camera | f (px) | Car 2D AP40 | Car BEV AP40 | Car 3D AP40 | matched cars | '
@@ -348,7 +354,7 @@ def write_report(work_dir: Path, report: dict) -> str:
     for camera, res in cams.items():
         car, d, c = res['ap40_moderate']['Car'], res['car_depth'], res['centre_distance']
         lines.append(
-            f'| {camera}{" (training)" if camera == TRAIN_CAMERA else " (unseen)"} | '
+            f'| {camera} ({"training" if camera == TRAIN_CAMERA else "never seen"}) | '
             f'{setup["focal"][camera]:.1f} | {fmt(car["2D"])} | {fmt(car["BEV"])} | '
             f'{fmt(car["3D"])} | {d["matched"]} | {fmt(d["median_ratio"], ".3f")} | '
             f'{fmt(d["mean_abs_rel"], ".3f")} | {fmt(c["mAP"], ".3f")} | '
