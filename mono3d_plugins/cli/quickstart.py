@@ -210,6 +210,11 @@ def evaluate_camera(model, cfg, root: Path, camera: str) -> tuple:
     return metrics, frames
 
 
+def gravity_centres(boxes: np.ndarray) -> np.ndarray:
+    """(N, 3) gravity centres of (N, 7) bottom-centre camera boxes (y points down)."""
+    return boxes[:, :3] - np.array([0.0, 0.5, 0.0]) * boxes[:, 4:5]
+
+
 def match_cars(frames: List[dict], car: int, score_thr: float) -> np.ndarray:
     """``(z_gt, z_pred)`` (gravity-centre depths) of true cars matched one-to-one to predicted
     cars (score >= ``score_thr``) in the image: by descending score, each prediction takes the
@@ -223,11 +228,7 @@ def match_cars(frames: List[dict], car: int, score_thr: float) -> np.ndarray:
         gt, pred = f['gt_boxes'][gt_sel], f['pred_boxes'][pred_sel]
         if not len(gt) or not len(pred):
             continue
-        lift = np.array([0.0, 0.5, 0.0])  # bottom centre -> gravity centre, y is down
-
-        def centres(b):
-            return b[:, :3] - lift * b[:, 4:5]
-        gt_c, pred_c = centres(gt), centres(pred)
+        gt_c, pred_c = gravity_centres(gt), gravity_centres(pred)
         gt_uv, _ = project(gt_c, f['cam2img'])
         pred_uv, _ = project(pred_c, f['cam2img'])
         boxes2d = f['gt_bboxes'][gt_sel]
@@ -394,7 +395,7 @@ def write_report(work_dir: Path, report: dict) -> str:
               f'{setup["batch_size"]}; input {setup["input_size"][0]} x '
               f'{setup["input_size"][1]}; lr {setup["lr"]}; {setup["threads"]} torch threads',
               f'- held-out: {setup["val_frames"]} frames of other scenes, seen by both cameras',
-              f'- wall time: ' + ', '.join(f'{k[:-2]} {v:.0f} s' for k, v in
+              '- wall time: ' + ', '.join(f'{k[:-2]} {v:.0f} s' for k, v in
                                            report['times'].items()),
               f'- load average before / after: {setup["load_before"]} / {setup["load_after"]}',
               f'- checkpoint: `{setup["checkpoint"]}`', '']

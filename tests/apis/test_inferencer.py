@@ -71,9 +71,10 @@ def test_saved_weights_load_back_and_predict_the_same(inferencer, kitti_frame, t
                     meta=dict(dataset_meta=dict(classes=['Pedestrian', 'Cyclist', 'Car']))),
                ckpt)
     again = Mono3DInferencer(str(QUICKSTART), str(ckpt), score_thr=0.0)
+    again.model.bbox_head.test_cfg.update(score_thr=0.0, topK=20)
     a = inferencer(str(path), cam2img)['predictions'][0]['boxes']
     b = again(str(path), cam2img)['predictions'][0]['boxes']
-    assert a == b
+    assert a == b and len(a) == 20
 
 
 def test_checkpoint_of_another_model_fails(tmp_path):

@@ -114,3 +114,35 @@ def test_help_lists_the_camera_options(demo):
     assert run.returncode == 0
     for option in ('--intrinsics', '--calib', '--nus-calib', '--depth', '--checkpoint'):
         assert option in run.stdout
+
+
+@pytest.fixture(scope='module')
+def kitti_frame_with_depth(tmp_path_factory):
+    from mono3d_plugins import synthetic
+    root = tmp_path_factory.mktemp('gac3d')
+    synthetic.generate(root, frames=1, val_frames=0, cameras=('kitti',), seed=4, progress=False)
+    spec = PRESETS['kitti']
+    return (root / 'images' / 'kitti' / '000000.png', root / 'depth' / 'kitti' / '000000.png',
+            f'{spec.fx},{spec.fy},{spec.cx},{spec.cy}')
+
+
+GAC3D = 'GAC3D/gac3d_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py'
+
+
+def test_demo_runs_gac3d_with_its_external_depth_map(demo, kitti_frame_with_depth, tmp_path):
+    image, depth, intrinsics = kitti_frame_with_depth
+    config = package_config(GAC3D)
+    run = demo(image, '--config', config, '--intrinsics', intrinsics, '--depth', depth,
+               '--out', tmp_path / 'o', '--score-thr', '0')
+    _check_outputs(tmp_path / 'o', image, run)
+    # without the depth map it wants: one line, nothing written
+    run = demo(image, '--config', config, '--intrinsics', intrinsics, '--out', tmp_path / 'x')
+    assert run.returncode == 2 and 'pass --depth' in run.stderr
+    assert not (tmp_path / 'x').exists()
+    # a depth map of another size
+    small = tmp_path / 'small.png'
+    cv2.imwrite(str(small), cv2.imread(str(depth), cv2.IMREAD_UNCHANGED)[:100, :200])
+    run = demo(image, '--config', config, '--intrinsics', intrinsics, '--depth', small,
+               '--out', tmp_path / 'x')
+    assert run.returncode == 2 and 'is 200x100 but image' in run.stderr
+    assert not (tmp_path / 'x').exists()

@@ -44,3 +44,27 @@ def test_tiny_quickstart_writes_report_pictures_and_reuses_its_data(tmp_path, ca
     # a second run reuses the data
     quickstart.main(args)
     assert 'data: reused' in capsys.readouterr().out
+
+
+def test_cars_are_matched_one_to_one_in_the_image():
+    import numpy as np
+    cam2img = np.array([[700.0, 0, 600, 0], [0, 700.0, 180, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    car = 2
+    gt = np.array([[0.0, 1.6, 20.0, 4.0, 1.5, 1.7, 0.0], [6.0, 1.6, 30.0, 4.0, 1.5, 1.7, 0.0],
+                   [-3.0, 1.6, 10.0, 0.8, 1.7, 0.6, 0.0]])  # the last is a pedestrian
+    # 2D boxes: diagonal ~ 160 px and ~ 110 px
+    gt_bboxes = np.array([[540, 100, 660, 210], [700, 120, 780, 190], [380, 60, 420, 210]])
+    pred = np.array([[0.3, 1.6, 22.0, 4.0, 1.5, 1.7, 0.0],     # car 0, z ratio 1.1
+                     [0.2, 1.6, 19.0, 4.0, 1.5, 1.7, 0.0],     # car 0 again, lower score
+                     [6.0, 1.6, 33.0, 4.0, 1.5, 1.7, 0.0],     # car 1, ratio 1.1
+                     [-3.0, 1.6, 10.0, 4.0, 1.5, 1.7, 0.0],    # at the pedestrian: no car
+                     [-20.0, 1.6, 20.0, 4.0, 1.5, 1.7, 0.0]])  # nowhere near a car
+    frame = dict(cam2img=cam2img, gt_boxes=gt, gt_labels=np.array([car, car, 0]),
+                 gt_bboxes=gt_bboxes, pred_boxes=pred,
+                 pred_scores=np.array([0.9, 0.8, 0.7, 0.6, 0.95]),
+                 pred_labels=np.array([car, car, car, car, car]))
+    pairs = quickstart.match_cars([frame], car, score_thr=0.5)
+    gz = gt[:2, 2]
+    np.testing.assert_allclose(pairs, [[gz[0], 22.0], [gz[1], 33.0]])
+    assert quickstart.depth_summary(pairs)['median_ratio'] == pytest.approx(1.1)
+    assert quickstart.match_cars([frame], car, score_thr=0.99).shape == (0, 2)
