@@ -41,8 +41,8 @@ def test_tiny_quickstart_writes_report_pictures_and_reuses_its_data(tmp_path, ca
     numbers = re.findall(r'^\| kitti \(training\) \| ([0-9.]+) \| ([0-9.-]+) \|', text, re.M)
     assert numbers and float(numbers[0][0]) == pytest.approx(721.5, abs=0.1)
     assert report['cameras'] == saved['cameras']
-    # a second run reuses the data
-    quickstart.main(args)
+    # a second run reuses the data (its first step; the rest is what ran above)
+    quickstart.prepare_data(work / 'data', quickstart.build_parser().parse_args(args))
     assert 'data: reused' in capsys.readouterr().out
 
 
