@@ -68,3 +68,27 @@ def test_cars_are_matched_one_to_one_in_the_image():
     np.testing.assert_allclose(pairs, [[gz[0], 22.0], [gz[1], 33.0]])
     assert quickstart.depth_summary(pairs)['median_ratio'] == pytest.approx(1.1)
     assert quickstart.match_cars([frame], car, score_thr=0.99).shape == (0, 2)
+
+
+@pytest.mark.parametrize('model', sorted(quickstart.MODELS))
+def test_quickstart_configs_build_and_are_listed(model):
+    from pathlib import Path
+
+    import yaml
+    from mmdet3d.registry import MODELS
+    from mmengine.config import Config
+
+    from mono3d_plugins.cli.mm_tools import package_config
+    from mono3d_plugins.ipd3d import IPD3D, IPD_META_KEYS
+    path = package_config(quickstart.MODELS[model][0])
+    cfg = Config.fromfile(str(path))
+    assert isinstance(MODELS.build(cfg.model), IPD3D)
+    steps = {name: [t['type'] for t in cfg[name].dataset.pipeline]
+             for name in ('train_dataloader', 'test_dataloader')}
+    assert ('VirtualCameraTransform' in steps['test_dataloader']) == (model == 'ipd3d')
+    assert ('VirtualCameraTransform' in steps['train_dataloader']) == (model == 'ipd3d')
+    for name in steps:
+        pack = cfg[name].dataset.pipeline[-1]
+        assert tuple(pack['meta_keys']) == IPD_META_KEYS
+    meta = yaml.safe_load((Path(path).parent / 'metafile.yml').read_text())
+    assert path.stem in [m['Name'] for m in meta['Models']]
