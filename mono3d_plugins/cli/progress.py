@@ -41,7 +41,8 @@ class TrainProgressBarHook(Hook):
         self._start = time.perf_counter()
 
     def after_train_iter(self, runner, batch_idx: int, data_batch=None, outputs=None) -> None:
-        loss = float((outputs or {}).get('loss', float('nan')))
+        loss = (outputs or {}).get('loss', float('nan'))
+        loss = float(loss.detach()) if hasattr(loss, 'detach') else float(loss)
         self.losses.append(loss)
         self._average = loss if self._average is None else (
             (1 - self.smoothing) * self._average + self.smoothing * loss)

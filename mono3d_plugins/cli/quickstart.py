@@ -339,15 +339,30 @@ def write_report(work_dir: Path, report: dict) -> str:
     t_car, u_car = train['ap40_moderate']['Car'], unseen['ap40_moderate']['Car']
     t_d, u_d = train['car_depth'], unseen['car_depth']
     setup = report['setup']
+    met_ap = t_car['2D'] is not None and t_car['2D'] >= TARGET_AP
+    met_ratio = (t_d['median_ratio'] is not None and
+                 TARGET_RATIO[0] <= t_d['median_ratio'] <= TARGET_RATIO[1])
     lines = [
         '# mono3d_plugins quickstart report', '',
-        f'{setup["model_description"]} trained for {report["times"]["train_s"] / 60:.1f} min '
-        f'on a 2-core CPU finds the cars of held-out frames of its training camera with Car '
-        f'2D AP40 (moderate) {fmt(t_car["2D"], ".1f")} and places matched cars at a median '
-        f'{ratio(t_d)} their true depth; on a camera it never saw (same mount, '
-        f'f = {setup["unseen_focal"]:.0f} px instead of 721.5 px) it reaches '
-        f'{fmt(u_car["2D"], ".1f")} and {ratio(u_d)}. In the pictures below '
-        'green boxes are the ground truth and coloured boxes its detections.', '']
+        f'{setup["model_description"]}, trained for {report["times"]["train_s"] / 60:.1f} min '
+        f'({setup["iterations"]} iterations) on a 2-core CPU, reaches Car 2D AP40 (moderate) '
+        f'{fmt(t_car["2D"], ".1f")} on held-out frames of its training camera, with matched '
+        f'cars at a median {ratio(t_d)} their true depth, and {fmt(u_car["2D"], ".1f")} / '
+        f'{ratio(u_d)} on a camera it never saw (same mount, f = {setup["unseen_focal"]:.0f} '
+        'px instead of 721.5 px): in the pictures below, green boxes are the ground truth and '
+        'coloured boxes its detections.', '']
+    if not (met_ap and met_ratio):
+        lines += [f'Below the targets (Car 2D AP40 >= {TARGET_AP:.0f}, depth ratio '
+                  f'{TARGET_RATIO[0]}-{TARGET_RATIO[1]}): the training loss fell from '
+                  f'{report["loss"]["first_25"]:.2f} (first 25 iterations) to '
+                  f'{report["loss"]["last_25"]:.2f} (last 25)' + (
+                      ' and is still falling at the end (the 25 before: '
+                      f'{report["loss"]["previous_25"]:.2f}; see the training loss below): the '
+                      'model is under-trained at this budget; `--epochs` trains longer.'
+                      if report['loss']['last_25'] < report['loss']['previous_25'] else
+                      ', and has levelled off (the 25 before: '
+                      f'{report["loss"]["previous_25"]:.2f}): the schedule or the model size '
+                      'limits it (`--lr`, `--input-width`).'), '']
     lines += ['## Numbers (held-out frames)', '',
               '| camera | f (px) | Car 2D AP40 | Car BEV AP40 | Car 3D AP40 | matched cars | '
               'median z_pred/z_gt | mean abs-rel | mAP | mATE (m) | mASE | mAOE |',
@@ -371,9 +386,6 @@ def write_report(work_dir: Path, report: dict) -> str:
                           f'{fmt(v["3D"], ".1f")}' for cls, v in res['ap40_moderate'].items()
                           if cls != 'Car')
         lines.append(f'- {camera}: {cells}')
-    met_ap = t_car['2D'] is not None and t_car['2D'] >= TARGET_AP
-    met_ratio = (t_d['median_ratio'] is not None and
-                 TARGET_RATIO[0] <= t_d['median_ratio'] <= TARGET_RATIO[1])
     lines += ['', f'Targets on the training camera: Car 2D AP40 (moderate) >= {TARGET_AP:.0f}: '
               f'{"met" if met_ap else "not met"}; median depth ratio of matched cars in '
               f'{TARGET_RATIO[0]}-{TARGET_RATIO[1]}: {"met" if met_ratio else "not met"}.', '']
@@ -469,7 +481,9 @@ def main(argv: Optional[List[str]] = None) -> dict:
                    load_before=[round(v, 2) for v in load_before],
                    load_after=[round(v, 2) for v in os.getloadavg()]),
         times={k: round(v, 1) for k, v in times.items()},
-        loss=dict(first_25=float(np.mean(losses[:25])), last_25=float(np.mean(losses[-25:]))),
+        loss=dict(first_25=float(np.mean(losses[:25])),
+                  previous_25=float(np.mean(losses[-50:-25] or losses[:1])),
+                  last_25=float(np.mean(losses[-25:]))),
         cameras=results,
         pictures={cam: [{k: str(Path(v).relative_to(work_dir)) for k, v in shot.items()}
                         for shot in shots_] for cam, shots_ in shots.items()})
