@@ -20,7 +20,7 @@ def inferencer():
     torch.manual_seed(0)
     inf = Mono3DInferencer(str(QUICKSTART), score_thr=0.0)
     # random weights score every peak ~0.1: keep the 20 best so that there are boxes
-    inf.model.bbox_head.test_cfg.update(score_thr=0.0, topK=20)
+    inf.model.bbox_head.test_cfg.update(score_thr=0.0, topk=20)
     return inf
 
 
@@ -71,7 +71,7 @@ def test_saved_weights_load_back_and_predict_the_same(inferencer, kitti_frame, t
                     meta=dict(dataset_meta=dict(classes=['Pedestrian', 'Cyclist', 'Car']))),
                ckpt)
     again = Mono3DInferencer(str(QUICKSTART), str(ckpt), score_thr=0.0)
-    again.model.bbox_head.test_cfg.update(score_thr=0.0, topK=20)
+    again.model.bbox_head.test_cfg.update(score_thr=0.0, topk=20)
     a = inferencer(str(path), cam2img)['predictions'][0]['boxes']
     b = again(str(path), cam2img)['predictions'][0]['boxes']
     assert a == b and len(a) == 20
