@@ -16,7 +16,7 @@
 #
 # Data: mono3d-quickstart writes it; or `mono3d-synth --out data/synthetic --cameras kitti`
 # and MONO3D_SYNTH_ROOT (with a trailing '/').
-_base_ = ['mmdet3d::_base_/models/smoke.py', 'mmdet3d::_base_/default_runtime.py']
+_base_ = ['../_base_/models/smoke_res18-ctneck.py', 'mmdet3d::_base_/default_runtime.py']
 custom_imports = dict(imports=['mono3d_plugins'], allow_failed_imports=False)
 
 data_root = '{{$MONO3D_SYNTH_ROOT:data/synthetic/}}'
@@ -27,30 +27,13 @@ input_modality = dict(use_lidar=False, use_camera=True)
 img_scale = (384, 128)
 virtual_focal = 721.5377
 
+# the CPU SMOKE model of the base at half width, with this package's detector and head
 model = dict(
     type='IPD3D',
-    backbone=dict(
-        _delete_=True,
-        type='mmdet.ResNet',
-        depth=18,
-        base_channels=32,
-        num_stages=4,
-        out_indices=(3, ),
-        norm_cfg=dict(type='BN', requires_grad=True),
-        norm_eval=False,
-        style='pytorch',
-        init_cfg=None),
-    neck=dict(
-        _delete_=True,
-        type='mmdet.CTResNetNeck',
-        in_channels=256,
-        num_deconv_filters=(128, 64, 64),
-        num_deconv_kernels=(4, 4, 4),
-        use_dcn=False),
+    backbone=dict(base_channels=32),
+    neck=dict(in_channels=256),
     bbox_head=dict(
         type='IPD3DHead',
-        in_channels=64,
-        feat_channels=64,
         cls_branch=(64, ),
         reg_branch=((64, ), ),
         class_names=class_names,
