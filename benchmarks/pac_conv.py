@@ -4,27 +4,37 @@ Per shape ``B,Cin,Cout,H,W`` (3x3 kernel, stride 1, padding 1, the Gaussian kern
 normalisation, as in GAC3D's heads; one-channel guidance, as a depth map):
 
 * time: forward (under ``torch.no_grad``) and forward + backward (gradients of input,
-  guidance, weight and bias); medians of ``--repeats`` runs after ``--warmup`` runs, the
-  three implementations interleaved within every repeat (these machines are noisy);
+  guidance, weight and bias) of ``conv2d`` and ``pac_conv2d``, interleaved: every repeat runs
+  both, in alternating order (ABBA), on the same ``--threads`` intra-op threads (these
+  machines are shared and noisy). Reported: medians of ``--repeats`` runs after ``--warmup``
+  runs, and the ratio ``pac / conv`` as the median of the per-repeat ratios (each from two
+  runs next to each other in time, so slow phases of the machine cancel), with its
+  interquartile range. The unfold reference is timed ``--ref-repeats`` times after them (it
+  is 3-5x slower and its time is not a target);
 * peak memory of forward (with autograd recording) and of forward + backward: the peak of
   the bytes allocated during the call above what was live before it. On CUDA
   ``torch.cuda.max_memory_allocated``; on the CPU the running total of the CPU allocator's
   allocations and frees reported to ``torch.profiler`` (``profile_memory=True``), i.e. every
   tensor allocation, kernel-internal workspaces included (oneDNN's own scratchpad of
   ``F.conv2d`` is not a torch allocation and is not counted). Also the bytes autograd saves
-  for backward (``saved_tensors_hooks``).
+  for backward (``saved_tensors_hooks``);
+* the load average (1 min) before and after each shape, so a reader sees how busy the
+  machine was.
 
 Unfold reference: ``F.unfold`` to ``(B, Cin * k^2, H * W)``, the kernel from the unfolded
 guidance, an einsum; the form of the public reference implementation, whose ``k^2``-sized
 activations the reference notes report as the cause of out-of-memory errors.
 
-Targets: forward <= 2.0x and forward + backward <= 2.5x the plain convolution's time, peak
-memory <= 0.5x the unfold reference's.
+Targets: forward <= 1.15x and forward + backward <= 1.30x the plain convolution's time
+(PAC adds about ``1 / Cout`` of a convolution's FLOPs), peak memory <= 0.5x the unfold
+reference's. Writes the markdown table to ``--out`` and the raw numbers (every repeat) to the
+``.json`` next to it.
 
-    python benchmarks/pac_conv.py --device cpu [--repeats 10] \\
+    python benchmarks/pac_conv.py --device cpu [--repeats 15] [--threads 2] \\
         [--shapes 2,64,256,96,320 2,128,256,192,640] [--out benchmarks/results/pac_conv_cpu.md]
 """
 import argparse
+import json
 import os
 import os.path as osp
 import statistics
@@ -150,84 +160,142 @@ def measure_memory(fn, inputs, device):
     return peak_fwd, peak_fb, sum(saved.values())
 
 
-def run_shape(shape, device, repeats, warmup):
+def _quartiles(values):
+    q = statistics.quantiles(values, n=4) if len(values) > 1 else [values[0]] * 3
+    return q[0], q[1], q[2]
+
+
+def run_shape(shape, device, repeats, warmup, ref_repeats):
+    """Timings (every repeat), ratios, memory and the max deviation from the reference."""
     inputs = make_inputs(shape, device)
     with torch.no_grad():
         ref = unfold_pac(*inputs[:4])
         err = (pac_conv2d(*inputs[:4], padding=PADDING) - ref).abs().max().item()
         del ref
-    times = {name: ([], []) for name in IMPLS}
+    load_before = os.getloadavg()[0]
+    times = {name: dict(fwd=[], fwd_bwd=[]) for name in IMPLS}
+    pair = ('conv2d', 'pac_conv2d')
     for i in range(warmup + repeats):
-        for name, fn in IMPLS.items():
-            t_f = time_forward(fn, inputs, device)
-            t_fb = time_forward_backward(fn, inputs, device)
+        for name in (pair if i % 2 == 0 else pair[::-1]):  # ABBA: neither always first
+            t_f = time_forward(IMPLS[name], inputs, device)
+            t_fb = time_forward_backward(IMPLS[name], inputs, device)
             if i >= warmup:
-                times[name][0].append(t_f)
-                times[name][1].append(t_fb)
+                times[name]['fwd'].append(t_f)
+                times[name]['fwd_bwd'].append(t_fb)
+    for _ in range(ref_repeats):
+        times['unfold_ref']['fwd'].append(time_forward(unfold_pac, inputs, device))
+        times['unfold_ref']['fwd_bwd'].append(time_forward_backward(unfold_pac, inputs, device))
+    load_after = os.getloadavg()[0]
     rows = {}
     for name, fn in IMPLS.items():
-        fwd, fb = (statistics.median(v) for v in times[name])
-        rows[name] = (fwd, fb, *measure_memory(fn, inputs, device))
-    return rows, err
+        peak_fwd, peak_fb, saved = measure_memory(fn, inputs, device)
+        rows[name] = dict(fwd_s=statistics.median(times[name]['fwd']),
+                          fwd_bwd_s=statistics.median(times[name]['fwd_bwd']),
+                          peak_fwd_bytes=peak_fwd, peak_fwd_bwd_bytes=peak_fb,
+                          saved_bytes=saved, times_s=times[name])
+    ratios = {}
+    for key in ('fwd', 'fwd_bwd'):
+        paired = [p / c for p, c in zip(times['pac_conv2d'][key], times['conv2d'][key])]
+        ratios[key] = dict(zip(('q1', 'median', 'q3'), _quartiles(paired)), paired=paired)
+    return dict(rows=rows, ratios=ratios, max_abs_err_vs_unfold=err,
+                load_avg_1min=dict(before=load_before, after=load_after))
 
 
-def format_table(results, args, device):
-    lines = [f'# pac_conv2d benchmark ({device.type})', '',
-             f'torch {torch.__version__}, {torch.get_num_threads()} threads, device '
-             f'{torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"}, '
-             f'float32, 3x3, stride 1, padding 1, Gaussian kernel, no normalisation, '
-             f'1-channel guidance; median of {args.repeats} (after {args.warmup} warm-up), '
-             'implementations interleaved.', '',
+TARGETS = (('fwd <= 1.15x conv', 'fwd', 1.15), ('fwd+bwd <= 1.30x conv', 'fwd_bwd', 1.30))
+MEMORY_TARGET = 0.5  # peak memory / the unfold reference's
+
+
+def format_table(results, meta):
+    lines = [f'# pac_conv2d benchmark ({meta["device"]})', '',
+             f'torch {meta["torch"]}, {meta["threads"]} threads, device {meta["device_name"]}, '
+             'float32, 3x3, stride 1, padding 1, Gaussian kernel, no normalisation, '
+             f'1-channel guidance; conv2d and pac_conv2d interleaved (ABBA), medians of '
+             f'{meta["repeats"]} repeats after {meta["warmup"]} warm-up; the unfold reference '
+             f'timed {meta["ref_repeats"]} times after them. `pac / conv`: median of the '
+             'per-repeat ratios [interquartile range]. Written by '
+             f'`{meta["command"]}`.', '',
              '| shape B,Cin,Cout,H,W | impl | fwd ms | fwd+bwd ms | fwd / conv | '
              'fwd+bwd / conv | peak fwd MiB | peak fwd+bwd MiB | saved MiB | '
              'peak fwd+bwd / unfold |',
              '|---|---|---:|---:|---:|---:|---:|---:|---:|---:|']
     verdicts = []
-    for shape, (rows, err) in results.items():
+    for shape, res in results.items():
+        rows, ratios = res['rows'], res['ratios']
         conv, unf = rows['conv2d'], rows['unfold_ref']
-        for name, (fwd, fb, pk_f, pk_fb, saved) in rows.items():
-            lines.append(f'| {shape} | {name} | {fwd * 1e3:.0f} | {fb * 1e3:.0f} | '
-                         f'{fwd / conv[0]:.2f} | {fb / conv[1]:.2f} | {pk_f / MIB:.0f} | '
-                         f'{pk_fb / MIB:.0f} | {saved / MIB:.0f} | {pk_fb / unf[3]:.2f} |')
-        fwd, fb, pk_f, pk_fb, _ = rows['pac_conv2d']
-        checks = [('fwd <= 2.0x conv', fwd / conv[0], 2.0),
-                  ('fwd+bwd <= 2.5x conv', fb / conv[1], 2.5),
-                  ('peak fwd <= 0.5x unfold', pk_f / unf[2], 0.5),
-                  ('peak fwd+bwd <= 0.5x unfold', pk_fb / unf[3], 0.5)]
-        verdicts.append(f'- {shape}: max |pac - unfold| = {err:.1e}; ' + '; '.join(
-            f'{what}: {ratio:.2f} {"met" if ratio <= limit else "NOT met"}'
-            for what, ratio, limit in checks))
+        for name, row in rows.items():
+            if name == 'pac_conv2d':
+                rel = [f'{ratios[k]["median"]:.2f} [{ratios[k]["q1"]:.2f}-{ratios[k]["q3"]:.2f}]'
+                       for k in ('fwd', 'fwd_bwd')]
+            else:
+                rel = [f'{row["fwd_s"] / conv["fwd_s"]:.2f}',
+                       f'{row["fwd_bwd_s"] / conv["fwd_bwd_s"]:.2f}']
+            lines.append(f'| {shape} | {name} | {row["fwd_s"] * 1e3:.0f} | '
+                         f'{row["fwd_bwd_s"] * 1e3:.0f} | {rel[0]} | {rel[1]} | '
+                         f'{row["peak_fwd_bytes"] / MIB:.0f} | '
+                         f'{row["peak_fwd_bwd_bytes"] / MIB:.0f} | '
+                         f'{row["saved_bytes"] / MIB:.0f} | '
+                         f'{row["peak_fwd_bwd_bytes"] / unf["peak_fwd_bwd_bytes"]:.2f} |')
+        pac = rows['pac_conv2d']
+        checks = [(what, ratios[key]['median'], limit) for what, key, limit in TARGETS]
+        checks += [(f'peak fwd <= {MEMORY_TARGET}x unfold',
+                    pac['peak_fwd_bytes'] / unf['peak_fwd_bytes'], MEMORY_TARGET),
+                   (f'peak fwd+bwd <= {MEMORY_TARGET}x unfold',
+                    pac['peak_fwd_bwd_bytes'] / unf['peak_fwd_bwd_bytes'], MEMORY_TARGET)]
+        load = res['load_avg_1min']
+        verdicts.append(
+            f'- {shape}: max |pac - unfold| = {res["max_abs_err_vs_unfold"]:.1e}; '
+            + '; '.join(f'{what}: {ratio:.2f} {"met" if ratio <= limit else "NOT met"}'
+                        for what, ratio, limit in checks)
+            + f'; load average (1 min) {load["before"]:.1f} before, {load["after"]:.1f} after')
     return '\n'.join(lines + ['', 'Targets (pac_conv2d):'] + verdicts) + '\n'
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--device', default='cpu', choices=('cpu', 'cuda'))
-    parser.add_argument('--repeats', type=int, default=10)
+    parser.add_argument('--repeats', type=int, default=15)
     parser.add_argument('--warmup', type=int, default=2)
+    parser.add_argument('--ref-repeats', type=int, default=3,
+                        help='timed runs of the unfold reference')
+    parser.add_argument('--threads', type=int, default=2,
+                        help='intra-op threads (torch.set_num_threads), the same for all')
     parser.add_argument('--shapes', nargs='+', default=list(DEFAULT_SHAPES),
                         help='B,Cin,Cout,H,W per shape')
     parser.add_argument('--out', default=None,
-                        help='Markdown file (default benchmarks/results/pac_conv_<device>.md)')
+                        help='Markdown file (default benchmarks/results/pac_conv_<device>.md); '
+                        'the raw numbers go to the .json next to it')
     args = parser.parse_args()
     if args.device == 'cuda' and not torch.cuda.is_available():
         parser.error('--device cuda: CUDA is not available')
+    torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     results = {}
     for spec in args.shapes:
         shape = tuple(int(v) for v in spec.split(','))
         if len(shape) != 5:
             parser.error(f'--shapes: expected B,Cin,Cout,H,W, got {spec!r}')
-        results[spec] = run_shape(shape, device, args.repeats, args.warmup)
+        results[spec] = run_shape(shape, device, args.repeats, args.warmup, args.ref_repeats)
         print(f'{spec}: done', flush=True)
-    table = format_table(results, args, device)
+    meta = dict(device=device.type, torch=torch.__version__, threads=torch.get_num_threads(),
+                device_name=(torch.cuda.get_device_name(device) if device.type == 'cuda'
+                             else 'cpu'),
+                cpu_count=os.cpu_count(), repeats=args.repeats, warmup=args.warmup,
+                ref_repeats=args.ref_repeats,
+                command='python benchmarks/pac_conv.py ' + ' '.join(
+                    f'--{k.replace("_", "-")} {v}' for k, v in (
+                        ('device', args.device), ('repeats', args.repeats),
+                        ('warmup', args.warmup), ('ref_repeats', args.ref_repeats),
+                        ('threads', args.threads))) + ' --shapes ' + ' '.join(args.shapes))
+    table = format_table(results, meta)
     print(table)
     out = args.out or osp.join(osp.dirname(osp.abspath(__file__)), 'results',
                                f'pac_conv_{args.device}.md')
     os.makedirs(osp.dirname(osp.abspath(out)), exist_ok=True)
     with open(out, 'w') as f:
         f.write(table)
-    print(f'written to {out}')
+    with open(osp.splitext(out)[0] + '.json', 'w') as f:
+        json.dump(dict(meta=meta, shapes=results), f, indent=1)
+    print(f'written to {out} and its .json')
 
 
 if __name__ == '__main__':

@@ -30,16 +30,19 @@ with window centre ``p_i`` and window taps ``j``::
 Output: ``(B, Cout, Ho, Wo)`` with ``Ho = (H + 2 padding - dilation (k - 1) - 1) // stride + 1``
 (likewise ``Wo``), as ``F.conv2d``.
 
-Memory. The reference notes: the reference implementation unfolds the input to
+Memory and speed. The reference notes: the reference implementation unfolds the input to
 ``B * Cin * k^2 * H * W`` (9-18x the activations for a 3x3 kernel) and users hit
-out-of-memory errors. Here (1) is evaluated per tap ``t = (ky, kx)``: the strided, shifted
-window ``x_t`` ``(B, Cin, Ho, Wo)`` of the padded input is multiplied by that tap's kernel map
-``K_t`` ``(B, 1, Ho, Wo)`` and accumulated through the tap's weights,
-``out += W[:, :, ky, kx] @ (x_t * K_t)``, a batched GEMM over the flattened ``Ho * Wo``
-(``TAP_GROUP = 3`` consecutive taps share one GEMM of depth ``3 Cin``). Autograd keeps only
-``input``, ``guidance``, ``weight`` (and ``alpha``, ``lambda``); the backward pass recomputes
-every tap. Peak memory is a few input / output-sized buffers (at most ``TAP_GROUP + 2``
-input-sized ones, whatever ``k``) plus ``k^2`` one-channel kernel maps, i.e. about that of a
+out-of-memory errors. Here (1) is evaluated by tiles of output rows, one image at a time: for
+the tile's ``n = rows * Wo`` output pixels, the ``k^2`` products ``x_t * K_t`` of the strided,
+shifted windows ``x_t`` ``(Cin, rows, Wo)`` of the padded input and the tap's kernel map
+``K_t`` ``(rows, Wo)`` fill one ``(k^2 Cin, n)`` slab (the tile's im2col, weighted by the
+kernel), and one GEMM with the ``(Cout, k^2 Cin)`` weights writes the tile's output,
+``out[:, tile] = [b +] W @ slab``. A slab holds about ``TILE_BYTES`` (the CPU's L2 cache:
+it is reread by the GEMM while still cached); every output element is written once, by one
+GEMM of the full depth ``k^2 Cin`` (a convolution's FLOPs plus ``k^2 Cin`` multiplies per
+pixel for the slab). Autograd keeps only ``input``, ``guidance``, ``weight`` (and ``alpha``,
+``lambda``); the backward pass recomputes the slabs tile by tile. Peak memory is the output,
+the padded input, ``k^2`` one-channel kernel maps and one or two slabs, i.e. about that of a
 plain convolution, never ``k^2 x`` the input (``benchmarks/pac_conv.py`` measures it).
 Double backward is not supported.
 """
@@ -53,7 +56,10 @@ from torch.autograd.function import once_differentiable
 
 KERNEL_TYPES = ('gaussian', 'inv')
 INV_EPS = 1e-4  # the ``1e-4`` of the 'inv' kernel
-TAP_GROUP = 3  # taps per GEMM (GEMM depth 3 Cin; transient buffers of 3x the input's size)
+#: bytes of one tile's ``(Cin k^2, rows * Wo)`` slab: a few large ops per tile (few Python
+#: calls and thread-pool synchronisations; a GEMM of that size is compute-bound anyway) and
+#: a bounded transient buffer
+TILE_BYTES = dict(cpu=2 ** 24, cuda=2 ** 28)
 
 
 class _Taps(NamedTuple):
@@ -70,28 +76,44 @@ class _Taps(NamedTuple):
         return tuple((n + 2 * self.padding - self.dilation * (self.k - 1) - 1) // self.stride + 1
                      for n in (self.h, self.w))
 
-    @property
-    def groups(self):
-        """Consecutive taps handled by one GEMM, at most ``TAP_GROUP`` of them."""
-        n = self.k * self.k
-        return [range(t, min(t + TAP_GROUP, n)) for t in range(0, n, TAP_GROUP)]
+    def row_tiles(self, channels: int, ref: Tensor):
+        """Output-row ranges whose slabs ``(channels k^2, rows * Wo)`` of ``ref``'s dtype hold
+        about ``TILE_BYTES`` (at least one row each), and the most rows in one."""
+        ho, wo = self.out_size
+        row_bytes = self.k * self.k * channels * wo * ref.element_size()
+        rows = min(ho, max(1, TILE_BYTES.get(ref.device.type, TILE_BYTES['cuda']) // row_bytes))
+        return [range(y, min(y + rows, ho)) for y in range(0, ho, rows)], rows
 
     def pad(self, t: Tensor) -> Tensor:
-        return F.pad(t, [self.padding] * 4)
+        """``F.pad(t, [padding] * 4)``, writing each element once (the interior copied, only
+        the border zeroed)."""
+        p = self.padding
+        if p == 0:
+            return t.contiguous()
+        out = t.new_empty(*t.shape[:2], self.h + 2 * p, self.w + 2 * p)
+        out[:, :, :p].zero_()
+        out[:, :, -p:].zero_()
+        out[:, :, p:-p, :p].zero_()
+        out[:, :, p:-p, -p:].zero_()
+        self.crop(out).copy_(t)
+        return out
 
     def crop(self, t: Tensor) -> Tensor:
         """The inverse of :meth:`pad` (a view)."""
         p = self.padding
         return t[:, :, p:p + self.h, p:p + self.w]
 
-    def window(self, t: Tensor, tap: int) -> Tensor:
-        """The strided ``(B, C, Ho, Wo)`` view of padded ``t`` under tap ``tap``."""
-        (ho, wo), s = self.out_size, self.stride
-        oy, ox = (i * self.dilation for i in divmod(tap, self.k))
-        return t[:, :, oy:oy + (ho - 1) * s + 1:s, ox:ox + (wo - 1) * s + 1:s]
+    def windows(self, t: Tensor) -> Tensor:
+        """The ``(B, C, k, k, Ho, Wo)`` view of padded ``t`` (``[..., ky, kx, y, x]`` =
+        ``t[..., y s + ky dilation, x s + kx dilation]``, an unfold without copying)."""
+        (ho, wo), s, d = self.out_size, self.stride, self.dilation
+        sb, sc, sh, sw = t.stride()
+        return t.as_strided((t.shape[0], t.shape[1], self.k, self.k, ho, wo),
+                            (sb, sc, sh * d, sw * d, sh * s, sw * s), t.storage_offset())
 
     def centre(self, t: Tensor) -> Tensor:
-        return self.window(t, self.k * self.k // 2)
+        """The ``(B, C, Ho, Wo)`` view of padded ``t`` under the kernel centre."""
+        return self.windows(t)[:, :, self.k // 2, self.k // 2]
 
     def valid(self, ref: Tensor) -> Optional[Tensor]:
         """``(1, k * k, Ho, Wo)`` 1/0: is the tap inside the image (None: no padding)."""
@@ -106,10 +128,8 @@ def _kernel_maps(gp: Tensor, taps: _Taps, kernel_type: str, alpha: Optional[Tens
                  lam: Optional[Tensor]):
     """``(K, d)``, both ``(B, k * k, Ho, Wo)``: per tap ``d_t = sum_c (g_t - g_c)^2`` and
     ``K_t = exp(-0.5 d_t)`` ('gaussian') or ``1 / (alpha + (d_t + 1e-4)^(0.5 lambda))``."""
-    g_c = taps.centre(gp)
-    dist = gp.new_empty(gp.shape[0], taps.k * taps.k, *taps.out_size)
-    for t in range(taps.k * taps.k):
-        torch.sum((taps.window(gp, t) - g_c).square_(), 1, keepdim=True, out=dist[:, t:t + 1])
+    diff = taps.windows(gp) - taps.centre(gp)[:, :, None, None]
+    dist = diff.square_().sum(1).flatten(1, 2)
     if kernel_type == 'gaussian':
         return dist.mul(-0.5).exp_(), dist
     return dist.add(INV_EPS).pow_(0.5 * lam).add_(alpha).reciprocal_(), dist
@@ -122,20 +142,42 @@ def _kernel_sum(kern: Tensor, valid: Optional[Tensor]) -> Tensor:
     return torch.where(ksum > 0, ksum, torch.ones_like(ksum))
 
 
-def _group_weight(weight: Tensor, taps: range) -> Tensor:
-    """``(Cout, n * Cin)`` weights of ``n`` consecutive taps, tap-major like the buffers."""
-    cout, cin = weight.shape[:2]
-    w_flat = weight.reshape(cout, cin, -1)[:, :, taps.start:taps.stop]
-    return w_flat.transpose(1, 2).reshape(cout, len(taps) * cin)
+class _Tile(NamedTuple):
+    """Output rows ``rows`` of image ``image``: its views into the (padded) input / kernel."""
+    image: int
+    rows: range
+
+    def x(self, windows: Tensor) -> Tensor:
+        """``(C, k, k, n_rows, Wo)`` of a :meth:`_Taps.windows` view."""
+        return windows[self.image, :, :, :, self.rows.start:self.rows.stop]
+
+    def kern(self, kern: Tensor, k: int) -> Tensor:
+        """``(1, k, k, n_rows, Wo)`` of the kernel maps ``(B, k^2, Ho, Wo)``."""
+        return kern[self.image, :, self.rows.start:self.rows.stop].unflatten(0, (1, k, k))
+
+    def cols(self, flat: Tensor, wo: int) -> Tensor:
+        """``(C, n_rows Wo)`` of an image-flattened ``(B, C, Ho Wo)`` tensor."""
+        return flat[self.image, :, self.rows.start * wo:self.rows.stop * wo]
+
+
+def _fill_slab(buf: Tensor, x_windows: Tensor, kern: Tensor, k: int, tile: _Tile,
+               ones_row: bool = False) -> Tensor:
+    """The tile's ``(Cin k^2, n)`` slab ``x_t K_t`` (rows ``c k^2 + t``, the order of
+    ``weight.view(Cout, -1)``), written into the flat buffer ``buf``; with ``ones_row`` a last
+    row of ones follows (``(Cin k^2 + 1, n)``: the GEMM adds the bias as one more column of
+    weights, and writes the output without a separate pass)."""
+    x_tile = tile.x(x_windows)
+    slab = buf[:x_tile.numel()].view(x_tile.shape)
+    torch.mul(x_tile, tile.kern(kern, k), out=slab)
+    rows, n = x_tile.shape[0] * k * k + int(ones_row), slab[0, 0, 0].numel()
+    if ones_row:
+        buf[x_tile.numel():rows * n].fill_(1)
+    return buf[:rows * n].view(rows, n)
 
 
 class _PacConv2dFunction(torch.autograd.Function):
-    """Eq. (1) tap by tap; saves only ``input, guidance, weight, alpha, lambda``.
-
-    Taps are processed in groups of ``TAP_GROUP``: the group's ``x_t * K_t`` fill one
-    ``(B, n * Cin, Ho * Wo)`` buffer and one GEMM with the group's ``(Cout, n * Cin)``
-    weights accumulates them (fewer, deeper GEMMs than one per tap; measured faster).
-    """
+    """Eq. (1) by tiles of output rows (module docstring); saves only
+    ``input, guidance, weight, alpha, lambda``."""
 
     @staticmethod
     def forward(ctx, x, guidance, weight, bias, alpha, lam, stride, padding, dilation,
@@ -144,29 +186,23 @@ class _PacConv2dFunction(torch.autograd.Function):
         cout, k = weight.shape[0], weight.shape[-1]
         taps = _Taps(k, stride, padding, dilation, h, w)
         (ho, wo), hw = taps.out_size, taps.out_size[0] * taps.out_size[1]
-        xp = taps.pad(x)
+        x_windows = taps.windows(taps.pad(x))
         kern, _ = _kernel_maps(taps.pad(guidance), taps, kernel_type, alpha, lam)
-        # The bias is added by the first GEMM, unless the sum is normalised first.
+        # The bias is added by the GEMMs (a column of the weights against a row of ones of
+        # the slab), unless the sum is normalised first.
         fold_bias = bias is not None and not normalize
+        w_mat = weight.reshape(cout, cin * k * k)
+        if fold_bias:
+            w_mat = torch.cat([w_mat, bias.view(cout, 1)], 1)
         # the output is the base tensor, not a view of one made here, so that callers may
         # modify it in place (e.g. ReLU(inplace=True)); the GEMMs write into its flat view
         result = x.new_empty(b, cout, ho, wo)
         out = result.view(b, cout, hw)
-        buf = x.new_empty(b * min(TAP_GROUP, k * k) * cin * hw)
-        for group in taps.groups:
-            n = len(group)
-            prod = buf[:b * n * cin * hw].view(b, n, cin, ho, wo)
-            for i, t in enumerate(group):
-                torch.mul(taps.window(xp, t), kern[:, t:t + 1], out=prod[:, i])
-            w_g = _group_weight(weight, group).expand(b, cout, n * cin)
-            if group.start == 0:  # out = [bias +] W_0 @ (x_0 K_0): no zero-filled start
-                if fold_bias:
-                    torch.baddbmm(bias.view(1, cout, 1).expand(b, cout, hw), w_g,
-                                  prod.view(b, n * cin, hw), out=out)
-                else:
-                    torch.bmm(w_g, prod.view(b, n * cin, hw), out=out)
-            else:
-                out.baddbmm_(w_g, prod.view(b, n * cin, hw))
+        tiles, max_rows = taps.row_tiles(cin, x)
+        buf = x.new_empty((cin * k * k + 1) * max_rows * wo)
+        for tile in (_Tile(i, rows) for i in range(b) for rows in tiles):
+            slab = _fill_slab(buf, x_windows, kern, k, tile, ones_row=fold_bias)
+            torch.mm(w_mat, slab, out=tile.cols(out, wo))
         if normalize:
             result.div_(_kernel_sum(kern, taps.valid(x)))
             if bias is not None:
@@ -187,37 +223,39 @@ class _PacConv2dFunction(torch.autograd.Function):
         cout, k = weight.shape[0], weight.shape[-1]
         (ho, wo), hw = taps.out_size, taps.out_size[0] * taps.out_size[1]
         xp, gp = taps.pad(x), taps.pad(guidance)
+        x_windows = taps.windows(xp)
         kern, dist = _kernel_maps(gp, taps, kernel_type, alpha, lam)
         valid = taps.valid(x) if normalize else None
         ksum = _kernel_sum(kern, valid) if normalize else None
 
         grad_b = grad_out.sum((0, 2, 3)) if has_bias and need_b else None
-        # out = A / S + b, A = sum_t W_t (x_t K_t)  =>  dL/dA = G / S (S = 1 unnormalised)
+        # out = A / S + b, A = W @ slab  =>  dL/dA = G / S (S = 1 unnormalised)
         g_a = (grad_out / ksum if normalize else grad_out).contiguous().view(b, cout, hw)
+        w_mat = weight.reshape(cout, cin * k * k)
         grad_xp = torch.zeros_like(xp) if need_x else None
-        grad_w = weight.new_empty(cout, cin, k * k) if need_w else None
-        u = torch.empty_like(kern) if need_kernel else None  # u_t = sum_c q_t x_t
-        buf = x.new_empty(b * min(TAP_GROUP, k * k) * cin * hw)  # one group's slab
-        for group in taps.groups:
-            n = len(group)
-            slab = buf[:b * n * cin * hw].view(b, n, cin, ho, wo)
-            if need_w:  # dL/dW_t = sum_b dL/dA (x_t K_t)^T
-                for i, t in enumerate(group):
-                    torch.mul(taps.window(xp, t), kern[:, t:t + 1], out=slab[:, i])
-                grad_w[:, :, group.start:group.stop] = torch.bmm(
-                    g_a, slab.view(b, n * cin, hw).transpose(1, 2)).sum(0).view(
-                        cout, n, cin).transpose(1, 2)
+        grad_windows = taps.windows(grad_xp) if need_x else None
+        grad_w = weight.new_zeros(cout, cin * k * k) if need_w else None
+        u = kern.new_empty(b, 1, k, k, ho, wo) if need_kernel else None  # sum_c q_t x_t
+        tiles, max_rows = taps.row_tiles(cin, x)
+        buf = x.new_empty(cin * k * k * max_rows * wo)
+        q_buf = x.new_empty(buf.shape) if need_x or need_kernel else None
+        for tile in (_Tile(i, rows) for i in range(b) for rows in tiles):
+            g_tile = tile.cols(g_a, wo)  # (Cout, n)
+            if need_w:  # dL/dW = sum over tiles dL/dA slab^T
+                grad_w.addmm_(g_tile, _fill_slab(buf, x_windows, kern, k, tile).t())
             if not (need_x or need_kernel):
                 continue
-            # q_t = W_t^T dL/dA for the group's taps, in the same slab
-            torch.bmm(_group_weight(weight, group).t().expand(b, n * cin, cout), g_a,
-                      out=slab.view(b, n * cin, hw))
-            for i, t in enumerate(group):
-                if need_x:  # dL/dx_t = K_t q_t, scattered back to the padded grid
-                    taps.window(grad_xp, t).addcmul_(slab[:, i], kern[:, t:t + 1])
-                if need_kernel:
-                    torch.sum(slab[:, i].mul_(taps.window(xp, t)), 1, keepdim=True,
-                              out=u[:, t:t + 1])
+            # q = W^T dL/dA, (Cin k^2, n): q_t of every tap
+            x_tile = tile.x(x_windows)
+            q = torch.mm(w_mat.t(), g_tile, out=q_buf[:x_tile.numel()].view(cin * k * k, -1))
+            q = q.view(x_tile.shape)
+            if need_x:  # dL/dx_t = K_t q_t, added back to the padded grid tap by tap
+                g_x, k_tile = tile.x(grad_windows), tile.kern(kern, k)[0]
+                for ky in range(k):
+                    for kx in range(k):
+                        g_x[:, ky, kx].addcmul_(q[:, ky, kx], k_tile[ky, kx])
+            if need_kernel:
+                torch.sum(q.mul_(x_tile), 0, keepdim=True, out=tile.x(u))
         grad_x = taps.crop(grad_xp) if need_x else None
         if need_w:
             grad_w = grad_w.view_as(weight)
@@ -225,7 +263,7 @@ class _PacConv2dFunction(torch.autograd.Function):
         grad_g = grad_alpha = grad_lam = None
         if need_kernel:
             grad_g, grad_alpha, grad_lam = _kernel_backward(
-                gp, taps, kern, dist, u, valid, ksum, kernel_type, alpha, lam,
+                gp, taps, kern, dist, u.view_as(kern), valid, ksum, kernel_type, alpha, lam,
                 (need_g, need_alpha, need_lam))
         return (grad_x, grad_g, grad_w, grad_b, grad_alpha, grad_lam,
                 None, None, None, None, None)
@@ -261,14 +299,13 @@ def _kernel_backward(gp, taps, kern, dist, u, valid, ksum, kernel_type, alpha, l
         dk_dd = kern.square().mul_(p).div_(d_eps).mul_(-0.5 * lam)
     if not need_g:
         return None, grad_alpha, grad_lam
-    e = grad_k.mul_(dk_dd).mul_(2.0)  # 2 dL/dK_t K'(d_t)
+    b, cg, k = gp.shape[0], gp.shape[1], taps.k
+    e = grad_k.mul_(dk_dd).mul_(2.0).view(b, 1, k, k, *taps.out_size)  # 2 dL/dK_t K'(d_t)
     g_c = taps.centre(gp)
-    grad_gp, grad_c = torch.zeros_like(gp), torch.zeros_like(g_c)
-    for t in range(taps.k * taps.k):
-        e_t = (taps.window(gp, t) - g_c).mul_(e[:, t:t + 1])
-        taps.window(grad_gp, t).add_(e_t)
-        grad_c.sub_(e_t)
-    taps.centre(grad_gp).add_(grad_c)
+    e_g = (taps.windows(gp) - g_c[:, :, None, None]).mul_(e)  # (B, Cg, k, k, Ho, Wo)
+    grad_gp = F.fold(e_g.reshape(b, cg * k * k, -1), gp.shape[2:], k, dilation=taps.dilation,
+                     stride=taps.stride)
+    taps.centre(grad_gp).sub_(e_g.sum((2, 3)))
     return taps.crop(grad_gp), grad_alpha, grad_lam
 
 

@@ -6,7 +6,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from mono3d_plugins.ops import PacConv2d, pac_conv2d
+from mono3d_plugins.ops import PacConv2d, pac_conv, pac_conv2d
 
 DT = torch.float64
 
@@ -84,6 +84,15 @@ def test_forward_and_gradients_match_unfold_reference(kernel_type, normalize):
         want = torch.autograd.grad(ref, leaves, grad_out)
         for i, (a, e) in enumerate(zip(got, want)):
             torch.testing.assert_close(a, e, rtol=0, atol=1e-10, msg=f'grad {i} {geo}')
+
+
+@pytest.mark.parametrize('normalize', [False, True])
+@pytest.mark.parametrize('kernel_type', ['gaussian', 'inv'])
+def test_one_row_tiles_match_unfold_reference(monkeypatch, kernel_type, normalize):
+    """The random cases again with a tile budget so small that every tile is one output
+    row: the tiles' slabs, GEMM columns and gradient scatter cover the image exactly once."""
+    monkeypatch.setitem(pac_conv.TILE_BYTES, 'cpu', 1)
+    test_forward_and_gradients_match_unfold_reference(kernel_type, normalize)
 
 
 @pytest.mark.parametrize('wanted', [('x',), ('g',), ('w',), ('b',), ('alpha', 'lam'),
