@@ -8,16 +8,29 @@ and would hide everything else (on a GPU it is cheap). Input: one 1242x375 KITTI
 of the synthetic world through the upstream SMOKE test pipeline (AffineResize to 1280x384),
 so the metas (``cam2img``, ``trans_mat``) are real and IPD zooms by s = 1000 / 721.5.
 
-Reported: the IPDNeck forward time as a fraction of the whole IPD3D forward (target <= 3%);
-IPD3D inference throughput relative to SMOKE (target >= 0.95x); parameter counts.
-Both models carry the same weights wherever the shapes agree (all but the ORC-widened 1x1
-regression conv), so they decode the same peaks. Timings interleave the models in ABBA order,
-``--repeats`` times after ``--warmup`` runs; medians.
+Reported:
 
-    python benchmarks/ipd3d_speed.py [--repeats 7]
+* the IPDNeck's share of the IPD3D *network forward* (target <= 3%): per repeat, one forward
+  timed stage by stage, backbone + neck (the parent's ``extract_feat``), the IPDNeck on those
+  very features, the head's ``forward`` (heatmap and regression maps; no decoding), and the
+  share ``t_IPDNeck / (t_backbone+neck + t_IPDNeck + t_head)``; the median share over the
+  repeats. The neck gets private copies of the samples made before the clock starts
+  (today's IPDNeck updates the samples in place), so the copy is not timed;
+* IPD3D inference throughput relative to SMOKE, ``predict`` (forward + decoding) per image
+  (target >= 0.95x);
+* parameter counts.
+
+Both models carry the same weights wherever the shapes agree (all but the ORC-widened 1x1
+regression conv), so they decode the same peaks. The two models' timings interleave in ABBA
+order, ``--repeats`` times after ``--warmup`` runs, on ``--threads`` threads; medians. The
+table goes to ``--out`` (markdown) and the raw numbers to the ``.json`` next to it.
+
+    python benchmarks/ipd3d_speed.py [--repeats 15] [--out benchmarks/results/ipd3d_speed_cpu.md]
 """
 import argparse
 import copy
+import json
+import os
 import os.path as osp
 import statistics
 import tempfile
@@ -74,57 +87,103 @@ def timed(fn, *args):
     return time.perf_counter() - start
 
 
+def neck_call(ipd, feats, samples):
+    """The IPDNeck on the network's features ``feats``: the virtual-camera features."""
+    return ipd.ipd_neck(feats, samples)
+
+
+def staged_forward(ipd, inputs, samples):
+    """Seconds of (backbone + neck, IPDNeck, head forward) of one IPD3D network forward."""
+    from mmdet3d.models.detectors import SingleStageMono3DDetector
+    t0 = time.perf_counter()
+    feats = SingleStageMono3DDetector.extract_feat(ipd, inputs)
+    t1 = time.perf_counter()
+    virtual = neck_call(ipd, feats, samples)
+    t2 = time.perf_counter()
+    ipd.bbox_head(virtual)
+    t3 = time.perf_counter()
+    return t1 - t0, t2 - t1, t3 - t2
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--repeats', type=int, default=7)
+    parser.add_argument('--repeats', type=int, default=15)
     parser.add_argument('--warmup', type=int, default=2)
+    parser.add_argument('--threads', type=int, default=2)
+    parser.add_argument('--out', default=osp.join(osp.dirname(osp.abspath(__file__)), 'results',
+                                                  'ipd3d_speed_cpu.md'))
     args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
 
     cfg, smoke, ipd = build_models()
     batch = one_batch(cfg, smoke)
     inputs, samples = batch['inputs'], batch['data_samples']
+    # fresh samples for every timed call, copied before any clock starts: the IPDNeck's
+    # private ones (one per staged forward) and each predict's (it writes its results)
+    runs_total = args.warmup + args.repeats
+    neck_samples = [ipd.network_samples(samples) for _ in range(runs_total)]
+    predict_samples = {model: [copy.deepcopy(samples) for _ in range(runs_total)]
+                       for model in ('smoke', 'ipd')}
 
-    def predict(model):
-        model.predict(inputs, copy.deepcopy(samples))
+    def predict(model, name, i):
+        model.predict(inputs, predict_samples[name][i])
 
-    from mmdet3d.models.detectors import SingleStageMono3DDetector
+    load_before = os.getloadavg()[0]
+    runs = {'SMOKE predict': [], 'IPD3D predict': [], 'backbone+neck': [], 'IPDNeck': [],
+            'head forward': []}
     with torch.no_grad():
-        # backbone + neck only (the parent's extract_feat): the IPDNeck's input
-        feats = SingleStageMono3DDetector.extract_feat(ipd, inputs)
-
-        def neck_only():
-            ipd.ipd_neck(feats, copy.deepcopy(samples))
-
-        runs = {'SMOKE predict': [], 'IPD3D predict': [], 'IPDNeck forward': []}
-        for i in range(args.warmup + args.repeats):
+        for i in range(runs_total):
             # ABBA order: neither model always runs first (allocator / cache state)
             if i % 2:
-                t_ipd, t_smoke = timed(predict, ipd), timed(predict, smoke)
+                t_ipd, t_smoke = timed(predict, ipd, 'ipd', i), timed(predict, smoke, 'smoke', i)
             else:
-                t_smoke, t_ipd = timed(predict, smoke), timed(predict, ipd)
-            times = (t_smoke, t_ipd, timed(neck_only))
+                t_smoke, t_ipd = timed(predict, smoke, 'smoke', i), timed(predict, ipd, 'ipd', i)
+            stages = staged_forward(ipd, inputs, neck_samples[i])
             if i >= args.warmup:
-                for key, t in zip(runs, times):
+                for key, t in zip(runs, (t_smoke, t_ipd, *stages)):
                     runs[key].append(t)
+    load_after = os.getloadavg()[0]
+    shares = [n / (f + n + h) for f, n, h in
+              zip(runs['backbone+neck'], runs['IPDNeck'], runs['head forward'])]
     med = {k: statistics.median(v) for k, v in runs.items()}
+    share = statistics.median(shares)
+    throughput = med['SMOKE predict'] / med['IPD3D predict']
     n_smoke = sum(p.numel() for p in smoke.parameters())
     n_ipd = sum(p.numel() for p in ipd.parameters())
     rows = [
-        ('SMOKE inference (s / image)', f'{med["SMOKE predict"]:.3f}'),
-        ('IPD3D inference (s / image)', f'{med["IPD3D predict"]:.3f}'),
-        ('IPD3D / SMOKE throughput', f'{med["SMOKE predict"] / med["IPD3D predict"]:.3f}x'),
-        ('IPDNeck forward (s)', f'{med["IPDNeck forward"]:.4f}'),
-        ('IPDNeck share of the IPD3D forward',
-         f'{100 * med["IPDNeck forward"] / med["IPD3D predict"]:.2f}%'),
+        ('IPD3D network forward: backbone + neck (s)', f'{med["backbone+neck"]:.3f}'),
+        ('IPD3D network forward: IPDNeck (s)', f'{med["IPDNeck"]:.4f}'),
+        ('IPD3D network forward: head forward (s)', f'{med["head forward"]:.3f}'),
+        ('IPDNeck share of the network forward (median of per-forward shares)',
+         f'{100 * share:.2f}% (target <= 3%: {"met" if share <= 0.03 else "NOT met"})'),
+        ('SMOKE predict, forward + decoding (s / image)', f'{med["SMOKE predict"]:.3f}'),
+        ('IPD3D predict, forward + decoding (s / image)', f'{med["IPD3D predict"]:.3f}'),
+        ('IPD3D / SMOKE throughput',
+         f'{throughput:.3f}x (target >= 0.95x: {"met" if throughput >= 0.95 else "NOT met"})'),
         ('parameters SMOKE / IPD3D', f'{n_smoke:,} / {n_ipd:,} (+{n_ipd - n_smoke:,})'),
     ]
-    text = ('| quantity | value |\n|---|---|\n' +
+    command = (f'python benchmarks/ipd3d_speed.py --repeats {args.repeats} --warmup '
+               f'{args.warmup} --threads {args.threads}')
+    text = ('# IPD3D cost on the CPU\n\n| quantity | value |\n|---|---|\n' +
             '\n'.join(f'| {k} | {v} |' for k, v in rows) +
             f'\n\nDLA-34 + DLANeck (DCN off), 1x3x384x1280, CPU, torch '
             f'{torch.__version__}, {torch.get_num_threads()} threads, median of '
-            f'{args.repeats} interleaved (ABBA) runs, shared weights.\n')
+            f'{args.repeats} repeats after {args.warmup} warm-up, the models interleaved '
+            f'(ABBA), shared weights; load average (1 min) {load_before:.1f} before, '
+            f'{load_after:.1f} after. Written by `{command}`.\n')
     print(text)
+    os.makedirs(osp.dirname(osp.abspath(args.out)), exist_ok=True)
+    with open(args.out, 'w') as f:
+        f.write(text)
+    with open(osp.splitext(args.out)[0] + '.json', 'w') as f:
+        json.dump(dict(command=command, torch=torch.__version__,
+                       threads=torch.get_num_threads(), repeats=args.repeats,
+                       warmup=args.warmup, load_avg_1min=dict(before=load_before,
+                                                              after=load_after),
+                       times_s=runs, neck_share=dict(median=share, per_forward=shares),
+                       throughput_ipd3d_over_smoke=throughput,
+                       parameters=dict(smoke=n_smoke, ipd3d=n_ipd)), f, indent=1)
     return rows
 
 

@@ -33,15 +33,17 @@ Output: ``(B, Cout, Ho, Wo)`` with ``Ho = (H + 2 padding - dilation (k - 1) - 1)
 Memory and speed. The reference notes: the reference implementation unfolds the input to
 ``B * Cin * k^2 * H * W`` (9-18x the activations for a 3x3 kernel) and users hit
 out-of-memory errors. Here (1) is evaluated by tiles of output rows, one image at a time: for
-the tile's ``n = rows * Wo`` output pixels, the ``k^2`` products ``x_t * K_t`` of the strided,
-shifted windows ``x_t`` ``(Cin, rows, Wo)`` of the padded input and the tap's kernel map
-``K_t`` ``(rows, Wo)`` fill one ``(k^2 Cin, n)`` slab (the tile's im2col, weighted by the
-kernel), and one GEMM with the ``(Cout, k^2 Cin)`` weights writes the tile's output,
-``out[:, tile] = [b +] W @ slab``. A slab holds about ``TILE_BYTES`` (the CPU's L2 cache:
-it is reread by the GEMM while still cached); every output element is written once, by one
-GEMM of the full depth ``k^2 Cin`` (a convolution's FLOPs plus ``k^2 Cin`` multiplies per
-pixel for the slab). Autograd keeps only ``input``, ``guidance``, ``weight`` (and ``alpha``,
-``lambda``); the backward pass recomputes the slabs tile by tile. Peak memory is the output,
+the tile's ``n = rows * Wo`` output pixels, one multiply fills a ``(Cin k^2, n)`` slab with
+``x_t * K_t`` for all taps (``x_t``: the strided, shifted window of the padded input under
+tap ``t``, read through one ``as_strided`` view; ``K_t`` its kernel map), i.e. the tile's
+im2col weighted by the kernel, and one GEMM with the ``(Cout, Cin k^2)`` weights (plus the
+bias as one more column, against a row of ones) writes the tile's output once:
+``out[:, tile] = [W | b] @ [slab; 1]``. That is a convolution's FLOPs plus ``Cin k^2``
+multiplies per output pixel. A slab holds about ``TILE_BYTES`` (16 MiB on the CPU), so there
+are few Python calls and thread-pool synchronisations per image and the transient memory is
+bounded. Autograd keeps only ``input``, ``guidance``, ``weight`` (and ``alpha``, ``lambda``);
+the backward pass recomputes the slabs tile by tile (``dW += G slab^T``,
+``q = W^T G``, ``dx_t += K_t q_t``, ``dL/dK_t = sum_c q_t x_t``). Peak memory is the output,
 the padded input, ``k^2`` one-channel kernel maps and one or two slabs, i.e. about that of a
 plain convolution, never ``k^2 x`` the input (``benchmarks/pac_conv.py`` measures it).
 Double backward is not supported.
