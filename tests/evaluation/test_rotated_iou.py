@@ -61,7 +61,9 @@ def test_matches_shapely_on_random_boxes(criterion):
     ref = _shapely_overlaps(boxes, query_boxes, criterion)
     assert ours.shape == (400, 40) and ours.dtype == np.float32
     assert (ref > 0).mean() > 0.3  # the test exercises real intersections
-    assert np.abs(ours - ref).max() < 1e-4
+    # float32 output of float64 arithmetic: measured max errors 3.0e-8 on the ratios
+    # (criteria -1, 0, 1; values <= 1) and 4.6e-7 on the raw areas (criterion 2, up to 11)
+    assert np.abs(ours - ref).max() < (1e-7 if criterion != 2 else 1e-6)
 
 
 def test_threaded_and_single_threaded_paths_agree():
@@ -171,4 +173,6 @@ def test_matches_upstream_cuda_kernel_in_the_numba_simulator(tmp_path):
     upstream = np.load(out)
     ours = np.stack([rotate_iou_cpu_eval(boxes, query_boxes, c) for c in (-1, 0, 1, 2)])
     assert (upstream[0] > 0).mean() > 0.3
-    assert np.abs(ours - upstream).max() < 1e-4
+    # the upstream kernel computes in float32: measured max differences 1.2e-7 (IoU),
+    # 2.0e-6 / 6.5e-6 (criteria 0 / 1), 9.5e-7 (area)
+    assert np.abs(ours - upstream).max() < 1e-5
