@@ -15,7 +15,8 @@ def test_ipd3d_memorises_its_frames(tmp_path):
                              iterations=150)
     # measured (world seed 0, 150 iterations): loss 15.8 -> 0.39; 2D AP40 Car / Pedestrian /
     # Cyclist 87.5 / 100 / 100 (mean 95.8), matched 0.91, median depth ratio 0.995 (100
-    # iterations: AP40 91.7, matched 0.82, ratio 0.977); with lr = 0: LR0_IPD
+    # iterations: AP40 91.7, matched 0.82, ratio 0.977); with lr = 0 (weights stay at their
+    # initialisation): loss 15.8 -> 15.8, AP40 0, matched 0
     assert losses[-1] < 0.2 * losses[0]
     assert scores['ap40'] >= 80 and scores['matched'] >= 0.75
     assert 0.9 <= scores['depth_ratio_median'] <= 1.1
