@@ -89,22 +89,23 @@ def _sync(device):
 
 
 def time_forward(fn, inputs, device):
+    """(wall seconds, this process's CPU seconds) of one forward."""
     with torch.no_grad():
         _sync(device)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn(*inputs[:4])
         _sync(device)
-        return time.perf_counter() - t0
+        return time.perf_counter() - t0, time.process_time() - c0
 
 
 def time_forward_backward(fn, inputs, device):
     for t in inputs[:4]:
         t.grad = None
     _sync(device)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     fn(*inputs[:4]).backward(inputs[4])
     _sync(device)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def _cpu_peak(call):
@@ -173,18 +174,22 @@ def run_shape(shape, device, repeats, warmup, ref_repeats):
         err = (pac_conv2d(*inputs[:4], padding=PADDING) - ref).abs().max().item()
         del ref
     load_before = os.getloadavg()[0]
-    times = {name: dict(fwd=[], fwd_bwd=[]) for name in IMPLS}
+    keys = ('fwd', 'fwd_cpu', 'fwd_bwd', 'fwd_bwd_cpu')  # the order record() yields
+    times = {name: {key: [] for key in keys} for name in IMPLS}
     pair = ('conv2d', 'pac_conv2d')
+
+    def record(name, fn):
+        for key, value in zip(keys, (*time_forward(fn, inputs, device),
+                                     *time_forward_backward(fn, inputs, device))):
+            times[name][key].append(value)
+
     for i in range(warmup + repeats):
         for name in (pair if i % 2 == 0 else pair[::-1]):  # ABBA: neither always first
-            t_f = time_forward(IMPLS[name], inputs, device)
-            t_fb = time_forward_backward(IMPLS[name], inputs, device)
-            if i >= warmup:
-                times[name]['fwd'].append(t_f)
-                times[name]['fwd_bwd'].append(t_fb)
+            record(name, IMPLS[name])
+    for name in pair:  # drop the warm-up runs
+        times[name] = {key: v[warmup:] for key, v in times[name].items()}
     for _ in range(ref_repeats):
-        times['unfold_ref']['fwd'].append(time_forward(unfold_pac, inputs, device))
-        times['unfold_ref']['fwd_bwd'].append(time_forward_backward(unfold_pac, inputs, device))
+        record('unfold_ref', unfold_pac)
     load_after = os.getloadavg()[0]
     rows = {}
     for name, fn in IMPLS.items():
@@ -194,7 +199,7 @@ def run_shape(shape, device, repeats, warmup, ref_repeats):
                           peak_fwd_bytes=peak_fwd, peak_fwd_bwd_bytes=peak_fb,
                           saved_bytes=saved, times_s=times[name])
     ratios = {}
-    for key in ('fwd', 'fwd_bwd'):
+    for key in keys:
         paired = [p / c for p, c in zip(times['pac_conv2d'][key], times['conv2d'][key])]
         ratios[key] = dict(zip(('q1', 'median', 'q3'), _quartiles(paired)), paired=paired)
     return dict(rows=rows, ratios=ratios, max_abs_err_vs_unfold=err,
@@ -212,12 +217,14 @@ def format_table(results, meta):
              f'1-channel guidance; conv2d and pac_conv2d interleaved (ABBA), medians of '
              f'{meta["repeats"]} repeats after {meta["warmup"]} warm-up; the unfold reference '
              f'timed {meta["ref_repeats"]} times after them. `pac / conv`: median of the '
-             'per-repeat ratios [interquartile range]. Written by '
+             'per-repeat ratios [interquartile range] of wall time; `cpu` the same of this '
+             'process\'s CPU time (time.process_time: robust to other processes\' load with '
+             'one thread). Written by '
              f'`{meta["command"]}`.', '',
              '| shape B,Cin,Cout,H,W | impl | fwd ms | fwd+bwd ms | fwd / conv | '
-             'fwd+bwd / conv | peak fwd MiB | peak fwd+bwd MiB | saved MiB | '
-             'peak fwd+bwd / unfold |',
-             '|---|---|---:|---:|---:|---:|---:|---:|---:|---:|']
+             'fwd+bwd / conv | cpu fwd / conv | cpu fwd+bwd / conv | peak fwd MiB | '
+             'peak fwd+bwd MiB | saved MiB | peak fwd+bwd / unfold |',
+             '|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
     verdicts = []
     for shape, res in results.items():
         rows, ratios = res['rows'], res['ratios']
@@ -225,18 +232,21 @@ def format_table(results, meta):
         for name, row in rows.items():
             if name == 'pac_conv2d':
                 rel = [f'{ratios[k]["median"]:.2f} [{ratios[k]["q1"]:.2f}-{ratios[k]["q3"]:.2f}]'
-                       for k in ('fwd', 'fwd_bwd')]
+                       for k in ('fwd', 'fwd_bwd', 'fwd_cpu', 'fwd_bwd_cpu')]
             else:
-                rel = [f'{row["fwd_s"] / conv["fwd_s"]:.2f}',
-                       f'{row["fwd_bwd_s"] / conv["fwd_bwd_s"]:.2f}']
+                med = {k: statistics.median(row['times_s'][k]) for k in row['times_s']}
+                rel = [f'{med[k] / statistics.median(conv["times_s"][k]):.2f}'
+                       for k in ('fwd', 'fwd_bwd', 'fwd_cpu', 'fwd_bwd_cpu')]
             lines.append(f'| {shape} | {name} | {row["fwd_s"] * 1e3:.0f} | '
-                         f'{row["fwd_bwd_s"] * 1e3:.0f} | {rel[0]} | {rel[1]} | '
+                         f'{row["fwd_bwd_s"] * 1e3:.0f} | {" | ".join(rel)} | '
                          f'{row["peak_fwd_bytes"] / MIB:.0f} | '
                          f'{row["peak_fwd_bwd_bytes"] / MIB:.0f} | '
                          f'{row["saved_bytes"] / MIB:.0f} | '
                          f'{row["peak_fwd_bwd_bytes"] / unf["peak_fwd_bwd_bytes"]:.2f} |')
         pac = rows['pac_conv2d']
         checks = [(what, ratios[key]['median'], limit) for what, key, limit in TARGETS]
+        checks += [(f'cpu {what}', ratios[f'{key}_cpu']['median'], limit)
+                   for what, key, limit in TARGETS]
         checks += [(f'peak fwd <= {MEMORY_TARGET}x unfold',
                     pac['peak_fwd_bytes'] / unf['peak_fwd_bytes'], MEMORY_TARGET),
                    (f'peak fwd+bwd <= {MEMORY_TARGET}x unfold',
