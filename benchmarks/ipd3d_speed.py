@@ -88,7 +88,8 @@ def timed(fn, *args):
 
 
 def neck_call(ipd, feats, samples):
-    """The IPDNeck on the network's features ``feats``: the virtual-camera features."""
+    """The IPDNeck on the network's features ``feats``: an ``IPDNeckOutput`` (virtual-camera
+    features and samples)."""
     return ipd.ipd_neck(feats, samples)
 
 
@@ -100,7 +101,7 @@ def staged_forward(ipd, inputs, samples):
     t1 = time.perf_counter()
     virtual = neck_call(ipd, feats, samples)
     t2 = time.perf_counter()
-    ipd.bbox_head(virtual)
+    ipd.bbox_head(virtual.feats)
     t3 = time.perf_counter()
     return t1 - t0, t2 - t1, t3 - t2
 
@@ -119,10 +120,9 @@ def main(argv=None):
     cfg, smoke, ipd = build_models()
     batch = one_batch(cfg, smoke)
     inputs, samples = batch['inputs'], batch['data_samples']
-    # fresh samples for every timed call, copied before any clock starts: the IPDNeck's
-    # private ones (one per staged forward) and each predict's (it writes its results)
+    # fresh samples for every predict, copied before any clock starts (predict writes its
+    # results into them); the IPDNeck changes nothing it is given, so it reuses ``samples``
     runs_total = args.warmup + args.repeats
-    neck_samples = [ipd.network_samples(samples) for _ in range(runs_total)]
     predict_samples = {model: [copy.deepcopy(samples) for _ in range(runs_total)]
                        for model in ('smoke', 'ipd')}
 
@@ -139,7 +139,7 @@ def main(argv=None):
                 t_ipd, t_smoke = timed(predict, ipd, 'ipd', i), timed(predict, smoke, 'smoke', i)
             else:
                 t_smoke, t_ipd = timed(predict, smoke, 'smoke', i), timed(predict, ipd, 'ipd', i)
-            stages = staged_forward(ipd, inputs, neck_samples[i])
+            stages = staged_forward(ipd, inputs, samples)
             if i >= args.warmup:
                 for key, t in zip(runs, (t_smoke, t_ipd, *stages)):
                     runs[key].append(t)

@@ -1,9 +1,9 @@
 """The quickstart model (upstream SMOKE, ResNet-18 + CenterNet neck) memorises four synthetic
 KITTI-preset frames: a training test that fails when training is broken (see
-tests/overfit_support.py for the scores)."""
+tests/support/overfit.py for the scores)."""
 import pytest
 
-from tests.overfit_support import overfit
+from tests.support.overfit import overfit
 
 CONFIG = 'quickstart/smoke_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py'
 

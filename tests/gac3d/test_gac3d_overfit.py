@@ -1,9 +1,9 @@
 """GAC3D's CPU model (PAC branches guided by the rendered depth, ground guide) memorises four
 synthetic KITTI-preset frames: a training test that fails when training is broken (see
-tests/overfit_support.py for the scores)."""
+tests/support/overfit.py for the scores)."""
 import pytest
 
-from tests.overfit_support import overfit
+from tests.support.overfit import overfit
 
 CONFIG = 'GAC3D/gac3d_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py'
 

@@ -11,8 +11,7 @@ time, which is that object's residual ``r_i``) and eq. (4)-(5) / the focal loss 
 import torch
 from mmdet3d.registry import MODELS
 
-from tests.ipd3d import test_ipd3d_head
-from tests.ipd3d.test_ipd3d_head import (
+from tests.support.ipd3d_heads import (
     FEAT_H,
     FEAT_W,
     KITTI_DIMS,
@@ -22,8 +21,6 @@ from tests.ipd3d.test_ipd3d_head import (
     metas,
     random_boxes,
 )
-
-smoke_cfg = test_ipd3d_head.smoke_cfg  # the fixture: upstream SMOKE's head config
 
 KITTI_CLASSES = ('Pedestrian', 'Cyclist', 'Car')
 GROUPS = [['Car'], ['Pedestrian', 'Cyclist']]

@@ -1,10 +1,10 @@
 """IPD3D's CPU model (the IPD3D detector with the IPDNeck, Phi = 1000 px, before upstream's
 SMOKE head) memorises four synthetic nuScenes-front frames (f = 1266 px, so the neck zooms
 out by s = 0.79): a training test that fails when training is broken (see
-tests/overfit_support.py for the scores)."""
+tests/support/overfit.py for the scores)."""
 import pytest
 
-from tests.overfit_support import overfit
+from tests.support.overfit import overfit
 
 CONFIG = 'IPD3D/ipd3d_res18-ctneck_1xb4-cpu_synthetic-nus-mono3d.py'
 
