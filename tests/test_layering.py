@@ -1,6 +1,8 @@
 """The house rules of docs/adding_a_plugin.md, read from the source: no paper room imports
-another, the floors import no room, and ``geometry/`` imports nothing of the mm stack."""
+another, the floors import no room, ``geometry/`` imports nothing of the mm stack, and each
+room's ``__init__`` names what it registers."""
 import ast
+import importlib
 from pathlib import Path
 from typing import Dict, Set
 
@@ -76,3 +78,15 @@ def test_package_keeps_its_layering(rule):
     assert {'geometry', 'ipd3d', 'gac3d'} <= set(imports)
     prefix = {'rooms': 'room ', 'floors': 'floor ', 'geometry': 'geometry '}[rule]
     assert [v for v in violations(imports) if v.startswith(prefix)] == []
+
+
+@pytest.mark.parametrize('room', [r for r in ROOMS if (PACKAGE / r).is_dir()])
+def test_room_docstring_lists_what_it_registers(room):
+    from mmdet3d import registry
+    registered = {name for kind in ('MODELS', 'TRANSFORMS', 'DATASETS', 'METRICS',
+                                    'TASK_UTILS', 'HOOKS')
+                  for name, cls in getattr(registry, kind).module_dict.items()
+                  if getattr(cls, '__module__', '').startswith(f'mono3d_plugins.{room}.')}
+    assert registered, f'room {room} registers nothing'
+    doc = importlib.import_module(f'mono3d_plugins.{room}').__doc__
+    assert [name for name in sorted(registered) if name not in doc] == []

@@ -1,9 +1,12 @@
 """GAC3D (Bui, 2021): depth-adaptive (PAC) detection heads and the geometric ground guide.
 
 Modules (registered on import): :class:`GAC3D` detector, :class:`GAC3DHead`,
-:class:`DepthGuidance` (MODELS); :class:`GroundGuide`, the alpha codecs (TASK_UTILS);
-:class:`GAC3DLossRampHook` (HOOKS); the depth-map pipeline transforms (TRANSFORMS). The pixel-
-adaptive convolution itself is shared maths: :mod:`mono3d_plugins.ops.pac_conv`.
+:class:`DepthGuidance` (MODELS); :class:`GroundGuide` and the alpha codecs
+:class:`MultiBinAlphaCoder`, :class:`AxisHeadingAlphaCoder` (TASK_UTILS);
+:class:`GAC3DLossRampHook` (HOOKS); the depth-map pipeline transforms :class:`LoadDepthMap`,
+:class:`ProjectLidarDepth`, :class:`RandomFlip3DWithDepth`, :class:`AffineResizeWithDepth`,
+:class:`PackGAC3DInputs` (TRANSFORMS). The pixel-adaptive convolution itself is shared maths:
+:mod:`mono3d_plugins.ops.pac_conv`.
 """
 from .depth_guidance import DepthGuidance
 from .depth_maps import (

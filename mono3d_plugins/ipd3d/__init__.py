@@ -1,7 +1,7 @@
 """IPD3D: intrinsic-parameter decoupling for camera-agnostic monocular 3D detection.
 
-Registered modules (``mmdet3d.registry``): ``IPD3DHead``, ``ORCLoss``, ``IPDNeck`` (MODELS),
-``VirtualCameraTransform`` (TRANSFORMS).
+Registered modules (``mmdet3d.registry``): ``IPD3D`` (the detector), ``IPD3DHead``,
+``ORCLoss``, ``IPDNeck`` (MODELS), ``VirtualCameraTransform`` (TRANSFORMS).
 """
 from .ipd3d_detector import IPD3D
 from .ipd3d_head import NUSCENES_CLASS_GROUPS, IPD3DHead, resolve_class_groups
