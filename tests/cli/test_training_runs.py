@@ -39,8 +39,9 @@ def test_torchrun_two_cpu_ranks_end_with_identical_weights(synth_root, tmp_path)
         "env_cfg = dict(dist_cfg=dict(backend='nccl'))  # replaced by gloo without CUDA\n"
         "train_dataloader = dict(batch_size=2, num_workers=0, persistent_workers=False)\n"
         "train_cfg = dict(max_epochs=1, val_interval=100)\n")
-    cmd = [sys.executable, '-m', 'torch.distributed.run', '--nproc_per_node', '2',
-           '--master_port', '29533', str(mmdet3d_tool('train.py')), str(cfg),
+    # --standalone: a free port of its own (a fixed one collides with a concurrent run)
+    cmd = [sys.executable, '-m', 'torch.distributed.run', '--standalone', '--nproc_per_node', '2',
+           str(mmdet3d_tool('train.py')), str(cfg),
            '--work-dir', str(tmp_path / 'work'), '--launcher', 'pytorch']
     out = subprocess.run(cmd, env=_env(synth_root), capture_output=True, text=True,
                          timeout=900)
