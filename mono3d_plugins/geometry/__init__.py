@@ -16,6 +16,9 @@ One module per idea; a new paper adds its own maths on top of these:
 - :mod:`.angles`: observation angle <-> yaw, angle wrapping.
 - :mod:`.ground_plane`: the flat-ground depth per row and the camera height.
 - :mod:`.virtual_camera`: the IPD3D virtual camera and image-plane affines.
+- :mod:`.rotations`: ApolloCar3D's Euler (roll, pitch, yaw) <-> matrix <-> quaternion, the
+  official rotation distance, posing vertices.
+- :mod:`.mesh_raster`: exact triangle-mesh silhouettes and z-buffered depth / face renders.
 """
 from .angles import alpha_to_yaw, wrap_to_pi, yaw_to_alpha
 from .depth_raster import points_to_depth_map, splat_depth, warp_depth
@@ -37,6 +40,7 @@ from .keypoints import (
     box3d_keypoints,
     gravity_to_bottom_center,
 )
+from .mesh_raster import MeshRaster, mesh_silhouette, rasterize_mesh, rasterize_meshes
 from .poses import check_pose, compose_poses, invert_pose, transform_points
 from .projection import (
     depth_to_points,
@@ -45,10 +49,23 @@ from .projection import (
     points_to_pixels,
     project_points,
 )
+from .rotations import (
+    euler_to_matrix,
+    euler_to_quaternion,
+    matrix_to_euler,
+    matrix_to_quaternion,
+    pose_vertices,
+    quaternion_to_euler,
+    quaternion_to_matrix,
+    rotation_distance_deg,
+)
 from .virtual_camera import apply_affine, input_frame, virtual_camera, warp_instances_2d
 
 __all__ = ['CENTER_INDEX', 'CONTACT_INDEX', 'CameraInputError', 'DegenerateKeypointsError',
-           'NUM_BOX_KEYPOINTS', 'alpha_to_yaw', 'apply_affine', 'bottom_to_gravity_center',
+           'MeshRaster', 'NUM_BOX_KEYPOINTS', 'euler_to_matrix', 'euler_to_quaternion',
+           'matrix_to_euler', 'matrix_to_quaternion', 'mesh_silhouette', 'pose_vertices',
+           'quaternion_to_euler', 'quaternion_to_matrix', 'rasterize_mesh', 'rasterize_meshes',
+           'rotation_distance_deg', 'alpha_to_yaw', 'apply_affine', 'bottom_to_gravity_center',
            'box3d_keypoints', 'cam2img_4x4', 'camera_height_from_extrinsics', 'check_cam2img',
            'check_cam2img_batch', 'check_pose', 'compose_poses', 'depth_to_points',
            'gravity_to_bottom_center', 'ground_depth_per_row', 'input_frame', 'invert_pose',
