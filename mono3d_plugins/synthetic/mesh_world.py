@@ -15,8 +15,8 @@ bumpers). Object frame: ApolloCar3D's after its ``.pkl`` fix: ``x`` across, ``y`
 at ``+y``), ``z`` along the car (front at ``+z``), origin at the box centre.
 
 **Car models** (:func:`deformation_basis`): ``M_k = T + sum_j c_kj B_j`` with ``K = 5``
-fixed vertex fields ``B_j`` (width, height and length scalings by 8 / 8 / 10 %, the cabin
-roof raised by up to 15 %, the trunk raised by up to 30 % of its height) and
+fixed vertex fields ``B_j`` (width, height and length scalings by 8 / 8 / 10 %, hood and
+trunk lid pushed out along the normals by up to 8 cm) and
 ``c_kj ~ U(-1, 1)``: every model has the template's topology, so the true shape space is
 the ``K``-dimensional affine space ``T + span(B)``. ``synthetic_world.npz`` holds
 ``template`` (V, 3), ``faces`` (F, 3) 0-indexed, ``basis`` (K, V, 3), ``coefficients``
@@ -66,8 +66,8 @@ __all__ = ['WORLD_FILE', 'car_template', 'deformation_basis', 'generate_mesh_wor
 WORLD_FILE = 'synthetic_world.npz'
 #: half extents (m) of the template: across, up, along
 HALF_EXTENTS = (0.9, 0.75, 2.2)
-#: weights of the five deformation fields (fractions of the template's coordinates)
-DEFORMATION_SCALES = (0.08, 0.08, 0.10, 0.15, 0.30)
+#: weights of the five deformation fields (fractions of the coordinates, metres of normal offset)
+DEFORMATION_SCALES = (0.08, 0.08, 0.10, 0.08, 0.08)
 #: direction towards the light in the road frame (x right, y down, z forward)
 LIGHT = np.array([-0.4, -0.8, -0.45]) / np.linalg.norm([-0.4, -0.8, -0.45])
 AMBIENT = 0.35
@@ -95,15 +95,26 @@ def car_template(subdivisions: int = 3) -> Tuple[np.ndarray, np.ndarray]:
     return p, np.asarray(sphere.faces, dtype=np.int64)
 
 
-def deformation_basis(template: np.ndarray) -> np.ndarray:
-    """The ``(5, V, 3)`` deformation fields ``B_j`` of the template (module doc)."""
+def deformation_basis(template: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """The ``(5, V, 3)`` deformation fields ``B_j`` of the template (module doc).
+
+    ``B_0..B_2`` scale ``x``, ``y``, ``z`` by 8 / 8 / 10 %; ``B_3`` / ``B_4`` push the hood /
+    the trunk lid out along the template's vertex normals by up to 8 cm (smooth weights
+    that vanish at the bounding-box extremes, so these two leave the box unchanged).
+    """
     x, y, z = template.T
     zero = np.zeros_like(x)
-    roof = np.maximum(y, 0.0)
-    trunk = 1.0 / (1.0 + np.exp((z + 1.3) / 0.25))     # ~1 behind the cabin, ~0 ahead
-    fields = [(x, zero, zero), (zero, y, zero), (zero, zero, z),
-              (zero, roof * np.exp(-((z + 0.15) / 1.15) ** 4), zero), (zero, roof * trunk, zero)]
-    return np.stack([np.stack(f, axis=1) * s for f, s in zip(fields, DEFORMATION_SCALES)])
+    normals = trimesh.Trimesh(template, faces, process=False).vertex_normals
+
+    def sigmoid(t: np.ndarray) -> np.ndarray:
+        return 1.0 / (1.0 + np.exp(-t))
+
+    lid = sigmoid((y - 0.15) / 0.04) * sigmoid((0.6 - y) / 0.04)
+    hood = lid * sigmoid((z - 1.05) / 0.1) * sigmoid((2.05 - z) / 0.04)
+    trunk = lid * sigmoid((-1.05 - z) / 0.1) * sigmoid((z + 2.05) / 0.04)
+    fields = [np.stack(f, axis=1) for f in ((x, zero, zero), (zero, y, zero), (zero, zero, z))]
+    fields += [normals * hood[:, None], normals * trunk[:, None]]
+    return np.stack([f * s for f, s in zip(fields, DEFORMATION_SCALES)])
 
 
 def scaled_camera(width: int) -> Dict[str, float]:
@@ -204,7 +215,7 @@ def generate_mesh_world(out_dir: str, train: int = 40, val: int = 10, seed: int 
         raise ValueError(f'generate_mesh_world: at most {len(CAR_MODEL_NAMES)} models')
     rng = np.random.default_rng(seed)
     template, faces = car_template(subdivisions)
-    basis = deformation_basis(template)
+    basis = deformation_basis(template, faces)
     car_ids = np.sort(rng.choice(len(CAR_MODEL_NAMES), size=num_models, replace=False))
     coefficients = rng.uniform(-1.0, 1.0, size=(num_models, len(basis)))
     models = template + np.einsum('mk,kvc->mvc', coefficients, basis)

@@ -45,13 +45,18 @@ def test_template_is_a_closed_outward_car_box():
 
 
 def test_deformations_scale_axes():
-    verts, _ = car_template(subdivisions=2)
-    basis = deformation_basis(verts)
+    verts, faces = car_template(subdivisions=2)
+    basis = deformation_basis(verts, faces)
     assert basis.shape == (5, len(verts), 3)
     np.testing.assert_allclose(basis[0], verts * [0.08, 0, 0])
     np.testing.assert_allclose(basis[2], verts * [0, 0, 0.10])
-    # the roof / trunk fields only lift the upper half
-    assert np.all(basis[3:, verts[:, 1] <= 0] == 0) and np.all(basis[3:, :, [0, 2]] == 0)
+    # hood (front) and trunk (rear) offsets: up to 8 cm, upper half only, box kept
+    hood, trunk = np.linalg.norm(basis[3], axis=1), np.linalg.norm(basis[4], axis=1)
+    assert 0.05 < hood.max() <= 0.08 and 0.05 < trunk.max() <= 0.08
+    assert np.all(hood[verts[:, 2] < 0.5] < 1e-4) and np.all(trunk[verts[:, 2] > -0.5] < 1e-4)
+    assert np.all(hood[verts[:, 1] < 0] < 1e-4)
+    deformed = verts + basis[3] + basis[4]
+    np.testing.assert_allclose(deformed.max(0), verts.max(0), atol=2e-3)
 
 
 def test_scaled_camera_keeps_the_field_of_view():

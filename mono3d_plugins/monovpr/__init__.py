@@ -1,0 +1,23 @@
+"""MonoVPR (Li et al.): monocular vehicle pose and shape reconstruction on ApolloCar3D.
+
+Data side (registered on import): :class:`ApolloCar3DDataset` (DATASETS);
+:class:`LoadApolloCar3DAnnotations`, :class:`ResizeWithCam2Img`, :class:`PackMonoVPRInputs`
+(TRANSFORMS). Tools (not registered): :func:`convert_apollocar3d`
+(``mono3d-convert apollocar3d``: raw layout -> infos with rendered masks) and
+:func:`build_shape_basis` (``mono3d-convert apollocar3d-shape-basis``: CAD models
+re-meshed to one topology, PCA -> template and basis). The rotations and the mesh
+rasteriser are shared maths: :mod:`mono3d_plugins.geometry.rotations`,
+:mod:`mono3d_plugins.geometry.mesh_raster`; the raw layout IO
+:mod:`mono3d_plugins.datasets.apollocar3d_raw`.
+"""
+from .apollocar3d_convert import convert_apollocar3d
+from .apollocar3d_dataset import ApolloCar3DDataset
+from .apollocar3d_transforms import (
+    LoadApolloCar3DAnnotations,
+    PackMonoVPRInputs,
+    ResizeWithCam2Img,
+)
+from .shape_basis import build_shape_basis
+
+__all__ = ['ApolloCar3DDataset', 'LoadApolloCar3DAnnotations', 'PackMonoVPRInputs',
+           'ResizeWithCam2Img', 'build_shape_basis', 'convert_apollocar3d']
