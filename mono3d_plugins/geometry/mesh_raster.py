@@ -1,8 +1,9 @@
 r"""Exact triangle-mesh rasterisation: silhouettes and a z-buffered depth / face-index render.
 
 Pure numpy (torch inputs are accepted and read as float64 arrays), vectorised over the
-faces: every triangle's bounding box of pixel centres is enumerated at once, the centres
-are tested against the three edges, and the nearest surface per pixel is kept.
+faces: per triangle and pixel row, the span of covered pixel centres follows from the three
+edge functions, the covered pixels of all triangles are enumerated at once, and the nearest
+surface per pixel is kept (``np.minimum.at`` on the depth buffer).
 
 **Pixel rule** (the package's convention, :mod:`mono3d_plugins.geometry.projection`):
 pixel ``(i, j)`` (array index ``[j, i]``) is covered by a triangle when its centre
@@ -55,11 +56,15 @@ class MeshRaster(NamedTuple):
         mesh_index: ``(H, W)`` int64 index of the mesh seen, ``-1`` where empty.
         face_index: ``(H, W)`` int64 index of the face seen (into that mesh's faces),
             ``-1`` where empty.
+        coverage: ``(M,)`` int64 pixel count of each mesh's silhouette in the image,
+            occlusion ignored (the visible fraction of mesh ``k`` is
+            ``(mesh_index == k).sum() / coverage[k]``).
     """
 
     depth: np.ndarray
     mesh_index: np.ndarray
     face_index: np.ndarray
+    coverage: np.ndarray
 
 
 def _as_array(x: ArrayLike, dtype) -> np.ndarray:
@@ -140,43 +145,65 @@ def clip_project_faces(vertices: ArrayLike, faces: ArrayLike, cam2img: ArrayLike
     return tri[..., :2] / w[..., None], w, face
 
 
-def _edge(s: np.ndarray, e: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Twice the signed area of (s, e, p): > 0 when p is left of s -> e (rows of (N, 2))."""
-    return (e[:, 0] - s[:, 0]) * (p[:, 1] - s[:, 1]) - (e[:, 1] - s[:, 1]) * (p[:, 0] - s[:, 0])
+def _edge_functions(uv: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Edge functions ``e_k(x, y) = A_k x + B_k y + C_k`` of the triangles ``(T, 3, 2)``.
+
+    Edge ``k`` is the one opposite vertex ``k``; the signs are normalised so that the closed
+    triangle is ``e_k >= 0`` for all ``k`` whatever the winding, and
+    ``e_k / |area2|`` are the barycentric coordinates. Returns ``A, B, C`` (T, 3) and
+    ``|area2|`` (T,) (twice the area).
+    """
+    start = uv[:, [1, 2, 0]]
+    end = uv[:, [2, 0, 1]]
+    dx, dy = end[..., 0] - start[..., 0], end[..., 1] - start[..., 1]
+    area2 = dx[:, 0] * (uv[:, 0, 1] - start[:, 0, 1]) - dy[:, 0] * (uv[:, 0, 0] - start[:, 0, 0])
+    sign = np.sign(area2)[:, None]
+    return -dy * sign, dx * sign, (dy * start[..., 0] - dx * start[..., 1]) * sign, np.abs(area2)
 
 
-def _covered(uv: np.ndarray, image_size: Tuple[int, int]):
-    """Yield, chunk by chunk, (triangle, pixel row, column, barycentrics) of covered centres."""
+def _scanlines(uv: np.ndarray, image_size: Tuple[int, int]):
+    """Yield, chunk by chunk, ``(triangle, row, column)`` of every covered pixel centre.
+
+    Per triangle and pixel row (centre ``y = row + 0.5``) the closed triangle is the span
+    ``max_{A_k > 0} -(B_k y + C_k) / A_k <= x <= min_{A_k < 0} -(B_k y + C_k) / A_k``
+    (rows where an edge with ``A_k = 0`` has ``B_k y + C_k < 0`` are empty), so only the
+    covered centres are enumerated.
+    """
     height, width = image_size
-    area = ((uv[:, 1, 0] - uv[:, 0, 0]) * (uv[:, 2, 1] - uv[:, 0, 1])
-            - (uv[:, 1, 1] - uv[:, 0, 1]) * (uv[:, 2, 0] - uv[:, 0, 0]))
+    a_coef, b_coef, c_coef, area2 = _edge_functions(uv)
     lo, hi = uv.min(1), uv.max(1)
     # pixel centres i + 0.5 in [lo, hi]  <=>  i in [ceil(lo - 0.5), floor(hi - 0.5)]
-    x0 = np.clip(np.ceil(lo[:, 0] - 0.5), 0, width).astype(np.int64)
-    x1 = np.clip(np.floor(hi[:, 0] - 0.5), -1, width - 1).astype(np.int64)
+    x0 = np.clip(np.ceil(lo[:, 0] - 0.5), 0, width)
+    x1 = np.clip(np.floor(hi[:, 0] - 0.5), -1, width - 1)
     y0 = np.clip(np.ceil(lo[:, 1] - 0.5), 0, height).astype(np.int64)
     y1 = np.clip(np.floor(hi[:, 1] - 0.5), -1, height - 1).astype(np.int64)
-    nx, ny = np.maximum(x1 - x0 + 1, 0), np.maximum(y1 - y0 + 1, 0)
-    keep = np.flatnonzero((nx * ny > 0) & (area != 0) & np.isfinite(area))
-    counts = (nx * ny)[keep]
+    ny = np.maximum(y1 - y0 + 1, 0)
+    keep = np.flatnonzero((ny > 0) & (x1 >= x0) & (area2 > 0) & np.isfinite(area2))
+    if len(keep) == 0:
+        return
+    tri = np.repeat(keep, ny[keep])
+    first = np.repeat(np.cumsum(ny[keep]) - ny[keep], ny[keep])
+    row = y0[tri] + np.arange(len(tri)) - first
+    num = -(b_coef[tri] * (row + 0.5)[:, None] + c_coef[tri])
+    a_row = a_coef[tri]
+    with np.errstate(divide='ignore', invalid='ignore'):
+        bound = num / a_row
+    lower = np.where(a_row > 0, bound, -np.inf).max(1)
+    upper = np.where(a_row < 0, bound, np.inf).min(1)
+    inside_rows = np.where(a_row == 0, num <= 0, True).all(1)
+    col0 = np.maximum(np.ceil(lower - 0.5), x0[tri])
+    col1 = np.minimum(np.floor(upper - 0.5), x1[tri])
+    counts = np.where(inside_rows & (col1 >= col0), col1 - col0 + 1, 0).astype(np.int64)
+    col0 = col0.astype(np.int64)      # finite: clipped by the triangle's box
     ends = np.cumsum(counts)
     start = 0
-    while start < len(keep):
-        stop = int(np.searchsorted(ends, (ends[start - 1] if start else 0) + _CHUNK, 'right'))
-        stop = max(stop, start + 1)
-        tri = np.repeat(keep[start:stop], counts[start:stop])
-        base = (ends[start - 1] if start else 0)
-        offset = np.arange(base, ends[stop - 1]) - np.repeat(ends[start:stop] - counts[start:stop],
-                                                              counts[start:stop])
-        col = x0[tri] + offset % nx[tri]
-        row = y0[tri] + offset // nx[tri]
-        p = np.stack([col + 0.5, row + 0.5], axis=1)
-        a, b, c = uv[tri, 0], uv[tri, 1], uv[tri, 2]
-        # barycentrics (signed areas over the signed triangle area: all >= 0 inside,
-        # whatever the winding)
-        bary = np.stack([_edge(b, c, p), _edge(c, a, p), _edge(a, b, p)], axis=1) / area[tri, None]
-        inside = (bary >= 0).all(1)
-        yield tri[inside], row[inside], col[inside], bary[inside]
+    while start < len(counts):
+        base = ends[start - 1] if start else 0
+        stop = max(int(np.searchsorted(ends, base + _CHUNK, 'right')), start + 1)
+        n = counts[start:stop]
+        span = np.repeat(np.arange(start, stop), n)
+        offset = np.arange(base, ends[stop - 1]) - np.repeat(ends[start:stop] - n, n)
+        yield tri[span], row[span], col0[span] + offset
         start = stop
 
 
@@ -193,30 +220,36 @@ def rasterize_meshes(meshes: Sequence[Tuple[ArrayLike, ArrayLike]], cam2img: Arr
         names: optional names of the meshes for error messages.
 
     Returns:
-        MeshRaster: per pixel, the depth ``w`` of the nearest face, its mesh and face.
+        MeshRaster: per pixel, the depth ``w`` of the nearest face, its mesh and face; per
+        mesh its silhouette's pixel count.
     """
     height, width = (int(s) for s in image_size)
     depth = np.full(height * width, np.inf)
     mesh_index = np.full(height * width, -1, dtype=np.int64)
     face_index = np.full(height * width, -1, dtype=np.int64)
+    coverage = np.zeros(len(meshes), dtype=np.int64)
     for k, (verts, faces) in enumerate(meshes):
         where = names[k] if names is not None else f'mesh {k}'
         uv, w, face = clip_project_faces(verts, faces, cam2img, near, where)
-        for tri, row, col, bary in _covered(uv, (height, width)):
-            z = 1.0 / (bary / w[tri]).sum(1)
+        a_coef, b_coef, c_coef, area2 = _edge_functions(uv)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            # 1 / w is affine in the image: sum_k barycentric_k / w_k
+            scale = 1.0 / (area2[:, None] * w)
+        inv_depth = [(coef * scale).sum(1) for coef in (a_coef, b_coef, c_coef)]
+        hit = np.zeros(height * width, dtype=bool)
+        for tri, row, col in _scanlines(uv, (height, width)):
+            z = 1.0 / (inv_depth[0][tri] * (col + 0.5) + inv_depth[1][tri] * (row + 0.5)
+                       + inv_depth[2][tri])
             pix = row * width + col
-            order = np.lexsort((z, pix))
-            pix, z, tri = pix[order], z[order], tri[order]
-            first = np.ones(len(pix), dtype=bool)
-            first[1:] = pix[1:] != pix[:-1]
-            pix, z, tri = pix[first], z[first], tri[first]
-            better = z < depth[pix]
-            pix, z, tri = pix[better], z[better], tri[better]
-            depth[pix] = z
-            mesh_index[pix] = k
-            face_index[pix] = face[tri]
+            hit[pix] = True
+            np.minimum.at(depth, pix, z)
+            win = z <= depth[pix]
+            mesh_index[pix[win]] = k
+            face_index[pix[win]] = face[tri[win]]
+        coverage[k] = hit.sum()
     shape = (height, width)
-    return MeshRaster(depth.reshape(shape), mesh_index.reshape(shape), face_index.reshape(shape))
+    return MeshRaster(depth.reshape(shape), mesh_index.reshape(shape), face_index.reshape(shape),
+                      coverage)
 
 
 def rasterize_mesh(vertices: ArrayLike, faces: ArrayLike, cam2img: ArrayLike,
@@ -239,6 +272,6 @@ def mesh_silhouette(vertices: ArrayLike, faces: ArrayLike, cam2img: ArrayLike,
     height, width = (int(s) for s in image_size)
     mask = np.zeros(height * width, dtype=bool)
     uv, _, _ = clip_project_faces(vertices, faces, cam2img, near)
-    for _, row, col, _ in _covered(uv, (height, width)):
+    for _, row, col in _scanlines(uv, (height, width)):
         mask[row * width + col] = True
     return mask.reshape(height, width)

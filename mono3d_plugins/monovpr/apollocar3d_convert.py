@@ -112,14 +112,13 @@ def annotate_image(cars: List[dict], library: CarModelLibrary, cam2img: np.ndarr
     for k, car in enumerate(cars):
         visible = raster.mesh_index == k
         area = int(visible.sum())
-        full = mesh_silhouette(*posed[k], cam2img, image_size)
         ignore = area < min_visible_px
+        box = mask_box(mesh_silhouette(*posed[k], cam2img, image_size) if ignore else visible)
         instances.append(dict(
-            bbox=mask_box(full if ignore else visible), bbox_label=0, mask=_rle(visible),
-            ignore_flag=int(ignore), car_id=int(car['car_id']),
-            rotation=[float(a) for a in car['pose'][:3]],
+            bbox=box, bbox_label=0, mask=_rle(visible), ignore_flag=int(ignore),
+            car_id=int(car['car_id']), rotation=[float(a) for a in car['pose'][:3]],
             translation=[float(a) for a in car['pose'][3:]], area=area,
-            visible_rate=float(area / full.sum()) if full.any() else 0.0))
+            visible_rate=float(area / raster.coverage[k]) if raster.coverage[k] else 0.0))
     return instances
 
 

@@ -17,7 +17,9 @@ or from a shell: ``mono3d-synth --out data/synth --frames 200 --cameras kitti``.
 Modules: :mod:`.cameras` (``CameraSpec``, presets, frames), :mod:`.scene`
 (taxonomies, scene sampling), :mod:`.render` (rasteriser, per-camera
 annotations), :mod:`.writer` (files and info layout, ``dataset_cfg``).
-Importing this package needs numpy and OpenCV only, not mmdet3d.
+Importing this package needs numpy and OpenCV only, not mmdet3d. :mod:`.mesh_world` (car
+meshes of one topology in ApolloCar3D's raw layout, ``mono3d-synth-mesh``) is imported on
+its own: it needs torch and trimesh.
 """
 from .cameras import LIDAR_HEIGHT, PRESETS, CameraSpec, get_camera
 from .render import ObjectView, RenderResult, render

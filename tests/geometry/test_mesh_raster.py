@@ -95,6 +95,8 @@ def test_zbuffer_picks_nearer_face_whatever_the_order():
         only_far = mesh_silhouette(*far, K, (100, 100)) & ~both
         assert np.all(out.mesh_index[only_far] == 1 - near_k)
         np.testing.assert_allclose(out.depth[only_far], 4.0)
+        assert out.coverage.tolist() == [mesh_silhouette(*m, K, (100, 100)).sum()
+                                         for m in (first, second)]
         empty = out.mesh_index < 0
         assert np.all(np.isinf(out.depth[empty])) and np.all(out.face_index[empty] == -1)
     # faces of one mesh: the face index is the nearer face's
