@@ -4,7 +4,8 @@
    template (642 vertices / 1280 faces; and its 2562 / 5120 subdivision) posed at 10 m and
    25 m, rendered by the world's 256 x 205 camera and by ApolloCar3D's full 3384 x 2710
    camera: z-buffered render (depth + mesh + face index) and silhouette only; median of
-   ``--repeats`` runs.
+   ``--repeats`` runs; and the cost of allocating the render's three full-size output
+   buffers alone.
 2. Conversion (``mono3d-convert apollocar3d``): a seeded synthetic world of
    ``--train`` + ``--val`` images (256 px wide, 1-5 cars each) converted to infos: images
    per second of the whole conversion (reading, posing, z-buffer, masks, RLE, writing).
@@ -51,6 +52,19 @@ def median_ms(fn, args, repeats):
         fn(*args)
         times.append(time.perf_counter() - start)
     return 1000 * statistics.median(times)
+
+
+def full_buffers(size):
+    """The three output buffers of a z-buffered render (depth, mesh and face index)."""
+    n = size[0] * size[1]
+    return (np.full(n, np.inf), np.full(n, -1, dtype=np.int64), np.full(n, -1, dtype=np.int64))
+
+
+def buffer_cost(repeats):
+    """Milliseconds to allocate and fill the three output buffers per image size."""
+    return {name: median_ms(full_buffers, ((cam['height'], cam['width']), ), repeats)
+            for name, cam in (('world 256x205', scaled_camera(256)),
+                              ('ApolloCar3D 3384x2710', APOLLO_CAMERA))}
 
 
 def raster_speed(repeats):
@@ -121,6 +135,9 @@ def markdown(res):
     for r in res['raster']:
         lines.append(f'| {r["faces"]} | {r["camera"]} | {r["depth_m"]:.0f} | {r["car_pixels"]} '
                      f'| {r["zbuffer_ms"]:.1f} | {r["silhouette_ms"]:.1f} |')
+    lines += ['', 'Of a z-buffered render, allocating and filling its three output buffers '
+              '(depth, mesh and face index) alone takes (ms): ' + ', '.join(
+                  f'{k}: {v:.1f}' for k, v in res['buffers_ms'].items()) + '.']
     c = res['conversion']
     lines += ['', '## Conversion (`mono3d-convert apollocar3d`)', '',
               f'{c["images"]} synthetic images ({c["width"]} x {c["height"]}), {c["cars"]} cars '
@@ -151,7 +168,7 @@ def main(argv=None):
         res = dict(
             command='python benchmarks/monovpr_data_tools.py' + (
                 f' --repeats {args.repeats}' if args.repeats != 20 else ''),
-            raster=raster_speed(args.repeats),
+            raster=raster_speed(args.repeats), buffers_ms=buffer_cost(args.repeats),
             conversion=conversion_speed(folder, args.train, args.val),
             shape_basis=basis_accuracy(folder, args.models))
     res['machine'] = dict(cpus=os.cpu_count(), load_average_1min=os.getloadavg()[0],

@@ -1,5 +1,15 @@
 """MonoVPR (Li et al.): monocular vehicle pose and shape reconstruction on ApolloCar3D.
 
+Interface notes (data side, against ``MONOVPR_INTERFACE.md``): resizing is
+:class:`ResizeWithCam2Img` (upstream ``Resize3D`` derives from mmcv's ``Resize`` and resizes
+neither mmdet's boxes nor masks); ``gt_instances.bboxes`` are mmdet ``HorizontalBoxes``; cars
+with no visible pixel have ``ignore_flag = 1`` and are packed into ``ignored_instances``;
+info instances also carry ``area`` (visible pixels) and ``visible_rate``; ``img_path`` is
+relative to ``data_prefix['img']`` (default ``'images/'``); the basis ``.npz`` also holds
+``explained_variance`` and ``surface_distance``, its ``basis`` rows are principal
+directions times their standard deviation; :class:`~mono3d_plugins.geometry.MeshRaster`
+also gives each mesh's silhouette pixel count (``coverage``).
+
 Data side (registered on import): :class:`ApolloCar3DDataset` (DATASETS);
 :class:`LoadApolloCar3DAnnotations`, :class:`ResizeWithCam2Img`, :class:`PackMonoVPRInputs`
 (TRANSFORMS). Tools (not registered): :func:`convert_apollocar3d`
