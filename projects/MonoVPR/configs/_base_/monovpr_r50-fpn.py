@@ -1,9 +1,8 @@
 # MonoVPR's network on mmdet's Mask R-CNN machinery (ResNet-50 + FPN, the mmdet 3.x
 # mask-rcnn_r50_fpn settings, every mmdet type written `mmdet.X` under the mmdet3d scope), with
 # MonoVPRRoIHead's 3D branches: HDCA translation, 3-FC Euler rotation, BIMR shape (T = 3).
-# The paper's backbone (Res2Net + BiFPN) is ../monovpr_res2net50-fpn_*; `shape_basis` is the
-# .npz written by monovpr_data's shape-basis tool.
-shape_basis = 'data/apollocar3d/shape_basis.npz'
+# The paper's backbone (Res2Net-101) is set by ../monovpr_res2net101-fpn_*; `shape_basis` is
+# the .npz of `mono3d-convert apollocar3d-shape-basis` (the dataset base sets the path).
 model = dict(
     type='MonoVPR',
     data_preprocessor=dict(
@@ -26,7 +25,7 @@ model = dict(
         loss_bbox=dict(type='mmdet.L1Loss', loss_weight=1.0)),
     roi_head=dict(
         type='MonoVPRRoIHead',
-        shape_basis=shape_basis,
+        shape_basis='data/apollocar3d/shape_basis.npz',
         obj_channels=128,
         bbox_roi_extractor=dict(
             type='mmdet.SingleRoIExtractor',
@@ -56,6 +55,7 @@ model = dict(
                        offset_hidden=64, learnable_fusion=True),
         rotation_mode='euler',
         loss_weights=dict(translation=0.5, rotation=1.0, shape=3.0, spatial=0.01),
+        with_3d_loss=True,
         nms_3d=dict(max_dx=2.0, max_dz=1.5)),
     train_cfg=dict(
         rpn=dict(
