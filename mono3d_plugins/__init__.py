@@ -50,6 +50,7 @@ from . import (  # noqa: E402,F401
     gac3d,  # the paper rooms import the floors they use (geometry, ops) themselves
     geometry,
     ipd3d,
+    monovpr,
     ops,
     prt,
     registry,
@@ -57,4 +58,4 @@ from . import (  # noqa: E402,F401
 )
 
 __all__ = ['__version__', 'check_mm_stack', 'compat', 'datasets', 'evaluation',
-           'gac3d', 'geometry', 'ipd3d', 'ops', 'prt', 'registry', 'synthetic']
+           'gac3d', 'geometry', 'ipd3d', 'monovpr', 'ops', 'prt', 'registry', 'synthetic']

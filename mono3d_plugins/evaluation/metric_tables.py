@@ -1,16 +1,17 @@
-"""Text tables of :class:`~mono3d_plugins.evaluation.CameraGroupMetric`'s results (for the log)."""
+"""Text tables for metric logs: :func:`text_table` and the tables of
+:class:`~mono3d_plugins.evaluation.CameraGroupMetric`."""
 from typing import Dict, List, Sequence
 
 from .nuscenes_matching import TP_ERROR_NAMES
 
-__all__ = ['format_camera_group_tables']
+__all__ = ['format_camera_group_tables', 'text_table']
 
 #: Columns of the summary table (one row per camera group).
 SUMMARY_KEYS = ('mAP', 'mATE', 'mASE', 'mAOE', 'mean_depth_err', 'mean_depth_abs_rel')
 COUNT_KEYS = ('num_images', 'num_gts', 'num_preds', 'num_tp')
 
 
-def _table(header: Sequence[str], rows: List[List[str]]) -> str:
+def text_table(header: Sequence[str], rows: List[List[str]]) -> str:
     """Right-aligned columns under a header and a dashed rule."""
     widths = [max(len(str(x)) for x in col) for col in zip(header, *rows)]
     line = lambda row: '  '.join(str(x).rjust(w) for x, w in zip(row, widths))
@@ -39,10 +40,10 @@ def format_camera_group_tables(metrics: Dict[str, float], groups: Sequence[str],
         value = metrics.get(key)
         return '-' if value is None else format(value, fmt)
 
-    summary = _table(['group', *SUMMARY_KEYS, *COUNT_KEYS],
+    summary = text_table(['group', *SUMMARY_KEYS, *COUNT_KEYS],
                      [[g] + [cell(f'{g}/{k}') for k in SUMMARY_KEYS] +
                       [cell(f'{g}/{k}', 'd') for k in COUNT_KEYS] for g in groups])
-    per_class = _table(['group', 'class', 'AP', *TP_ERROR_NAMES],
+    per_class = text_table(['group', 'class', 'AP', *TP_ERROR_NAMES],
                        [[g, c] + [cell(f'{g}/{c}_{k}') for k in ('AP', *TP_ERROR_NAMES)]
                         for g in groups for c in classes if f'{g}/{c}_AP' in metrics])
     return (f'CameraGroupMetric (AP in [0, 1], errors at {tp_dist_threshold} m, '
