@@ -87,7 +87,9 @@ def _mask_areas(masks) -> np.ndarray:
     """Pixel counts of ``(N, H, W)`` masks: tensors, arrays or mmdet's mask structures."""
     if hasattr(masks, 'areas'):
         return np.asarray(masks.areas, dtype=np.float64).reshape(-1)
-    arr = _numpy(masks, np.float64)
+    if isinstance(masks, torch.Tensor):  # counted where it lives (full-size masks, maybe GPU)
+        return _numpy((masks > 0).flatten(1).sum(1)).reshape(-1)
+    arr = np.asarray(masks)
     return (arr > 0).reshape(len(arr), -1).sum(1).astype(np.float64)
 
 

@@ -144,7 +144,13 @@ def test_ground_truth_from_the_infos_file(basis_file, tmp_path):
     ann_file.write_text(json.dumps(infos))
     ds = sample(0, POSES[1:2], [1], POSES[:1], [0.9], pred_car_ids=[0])
     del ds.gt_instances  # the infos are the ground truth
-    out = run(paper_metric(basis_file, ann_file=str(ann_file)), [ds])
+    ds.pred_instances.masks = torch.from_numpy(mask[None].astype(bool))  # areas from masks
+    metric = paper_metric(basis_file, ann_file=str(ann_file))
+    metric.process({}, [ds.to_dict()])
+    assert metric.results[0]['dt_areas'].tolist() == [2500.0]
+    assert metric.results[0]['gt_areas'].tolist() == [2500.0]
+    metric.results.clear()
+    out = run(metric, [ds])
     assert out['Abs_mean'] == pytest.approx(100.0)
     assert out['Abs_AP_s'] == pytest.approx(100.0)  # area from the mask, 2500 < 64^2
     assert 'Abs_AP_l' not in out
