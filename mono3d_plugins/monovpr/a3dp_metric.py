@@ -26,9 +26,11 @@ z)``, ``vertices`` ``(N, V, 3)`` object frame (paper mode) or ``car_ids`` ``(N,)
 mode), and ``masks`` ``(N, H, W)`` or ``bboxes`` ``(N, 4)`` in original-image pixels (mmdet's
 ``rescale=True``) for the areas. Ground truth either from ``gt_instances`` (``translations``,
 ``rotations`` Euler, ``car_ids``, ``masks`` or ``bboxes`` in the resized image: their areas are
-divided by the product of ``scale_factor``) or, with ``ann_file``, from the converter's infos
-(``instances`` with ``translation``, ``rotation``, ``car_id``, ``mask`` RLE or ``bbox``,
-``ignore_flag``), looked up by the image file name.
+divided by the product of ``scale_factor``; ``ignored_instances``, where mmdet's packing put
+the converter's ``ignore_flag = 1`` cars, are ignored ground truth) or, with ``ann_file``,
+from the converter's infos (``instances`` with ``translation``, ``rotation``, ``car_id``,
+``area``, else ``mask`` RLE, else ``bbox``, and ``ignore_flag``), looked up by the image file
+name.
 
 **Outputs** (prefix ``A3DP``, percentages as the papers print them): ``Abs_mean``,
 ``Abs_c-l``, ``Abs_c-s``, ``Rel_mean``, ``Rel_c-l``, ``Rel_c-s`` (the official AP, AP_c0,
@@ -176,6 +178,36 @@ class A3DPMetric(BaseMetric):
                 self._infos[name] = item
         return self._infos
 
+    @staticmethod
+    def _info_area(instance: dict) -> float:
+        """An infos instance's area: its ``area``, else its mask's, else its box's."""
+        if 'area' in instance:
+            return float(instance['area'])
+        rle = instance.get('mask')
+        if rle is not None:
+            counts = rle['counts']
+            return float(mask_utils.area(dict(rle, counts=counts.encode()
+                                              if isinstance(counts, str) else counts)))
+        return float(_box_areas(instance['bbox'])[0])
+
+    @staticmethod
+    def _packed_gt(instances: dict, scale: float, ignore: bool, name: str, key: str) -> dict:
+        """Ground truth of packed ``gt_instances`` / ``ignored_instances``."""
+        for field in ('translations', 'rotations', 'car_ids'):
+            if field not in instances:
+                raise KeyError(f'A3DPMetric: {name}: {key} has no {field!r}')
+        poses = np.concatenate([_numpy(instances['rotations']).reshape(-1, 3),
+                                _numpy(instances['translations']).reshape(-1, 3)], axis=1)
+        if 'masks' in instances:
+            areas = _mask_areas(instances['masks'])
+        elif 'bboxes' in instances:
+            areas = _box_areas(instances['bboxes'])
+        else:
+            raise KeyError(f'A3DPMetric: {name}: {key} needs masks or bboxes for the areas')
+        return dict(poses=poses, areas=areas / scale,
+                    car_ids=_numpy(instances['car_ids'], np.int64).reshape(-1),
+                    ignore=np.full(len(poses), ignore, dtype=bool))
+
     def _ground_truth(self, sample: dict, name: str) -> dict:
         """``poses (G, 6)``, ``areas (G,)``, ``car_ids (G,)``, ``ignore (G,)`` of one image."""
         if self.ann_file is not None:
@@ -183,41 +215,23 @@ class A3DPMetric(BaseMetric):
             if info is None:
                 raise KeyError(f'A3DPMetric: {name} is not in {self.ann_file}')
             inst = info.get('instances', [])
-            areas = []
-            for i in inst:
-                rle = i.get('mask')
-                if rle is not None:
-                    rle = dict(rle, counts=rle['counts'].encode()
-                               if isinstance(rle['counts'], str) else rle['counts'])
-                    areas.append(float(mask_utils.area(rle)))
-                else:
-                    areas.append(float(_box_areas(i['bbox'])[0]))
             return dict(
                 poses=np.array([list(i['rotation']) + list(i['translation']) for i in inst],
                                dtype=np.float64).reshape(-1, 6),
-                areas=np.asarray(areas, dtype=np.float64),
+                areas=np.array([self._info_area(i) for i in inst], dtype=np.float64),
                 car_ids=np.array([i['car_id'] for i in inst], dtype=np.int64),
                 ignore=np.array([bool(i.get('ignore_flag', 0)) for i in inst], dtype=bool))
-        gt = sample.get('gt_instances')
-        if gt is None:
+        if 'gt_instances' not in sample:
             raise KeyError(f'A3DPMetric: {name} has no gt_instances; keep the annotations in '
                            'the test pipeline or pass ann_file')
-        gt = _as_dict(gt)
-        for key in ('translations', 'rotations', 'car_ids'):
-            if key not in gt:
-                raise KeyError(f'A3DPMetric: {name}: gt_instances has no {key!r}')
-        poses = np.concatenate([_numpy(gt['rotations']).reshape(-1, 3),
-                                _numpy(gt['translations']).reshape(-1, 3)], axis=1)
-        if 'masks' in gt:
-            areas = _mask_areas(gt['masks'])
-        elif 'bboxes' in gt:
-            areas = _box_areas(gt['bboxes'])
-        else:
-            raise KeyError(f'A3DPMetric: {name}: gt_instances needs masks or bboxes for areas')
         scale = np.asarray(sample.get('scale_factor', (1.0, 1.0)), dtype=np.float64).reshape(-1)
-        areas = areas / float(np.prod(scale[:2])) if scale.size >= 2 else areas
-        return dict(poses=poses, areas=areas, car_ids=_numpy(gt['car_ids'], np.int64).reshape(-1),
-                    ignore=np.zeros(len(poses), dtype=bool))
+        scale = float(np.prod(scale[:2])) if scale.size >= 2 else 1.0
+        parts = [self._packed_gt(_as_dict(sample['gt_instances']), scale, False, name,
+                                 'gt_instances')]
+        ignored = _as_dict(sample.get('ignored_instances'))
+        if ignored is not None and len(ignored.get('translations', ())):
+            parts.append(self._packed_gt(ignored, scale, True, name, 'ignored_instances'))
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
     def _predictions(self, pred: dict, name: str) -> dict:
         for key in ('scores', 'translations', 'rotations'):

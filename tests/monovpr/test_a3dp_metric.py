@@ -205,3 +205,16 @@ def test_official_mode_reproduces_the_official_evaluator(apollocar3d_eval):
     for name, value in read_expected(root).items():
         assert out[f'Abs_{name}'] / 100 == pytest.approx(value, abs=1e-4), name
     assert out['Abs_mean'] == out['Abs_AP'] and out['Abs_c-s'] == out['Abs_AP_c3']
+
+
+def test_ignored_instances_are_ignored_ground_truth(basis_file):
+    """A detection of a car that mmdet's packing moved to ``ignored_instances`` (the
+    converter's ``ignore_flag = 1``) is neither a true nor a false positive."""
+    ds = sample(0, POSES[:1], [0], [POSES[0], POSES[1]], [0.5, 0.9], pred_car_ids=[0, 1])
+    ignored = sample(0, POSES[1:2], [1], [], []).gt_instances
+    ds.ignored_instances = ignored
+    out = run(paper_metric(basis_file), [ds])
+    assert out['Abs_mean'] == pytest.approx(100.0)
+    assert out['pairs_All'] == 1
+    del ds.ignored_instances  # the same detection is now a false positive at rank 1
+    assert run(paper_metric(basis_file), [ds])['Abs_mean'] == pytest.approx(50.0, abs=1.0)
