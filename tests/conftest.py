@@ -7,6 +7,7 @@ import pytest
 import torch
 
 import mono3d_plugins  # noqa: F401  (registers everything, applies compat fixes)
+from tests.support import apollocar3d_eval as _apollocar3d_eval
 from tests.support.upstream_samples import ENV_VAR, find_upstream_testdata
 
 #: The seed of torch's, numpy's and Python's global generators at the start of every test.
@@ -28,10 +29,22 @@ def _mmdet3d_scope():
     register_all_modules(init_default_scope=True)
 
 
+def _shared_or_skip(root, what: str, folder: str, env_var: str):
+    if root is None:
+        pytest.skip(f'{what} absent: no shared/{folder} beside the checkout or its parents, '
+                    f'and {env_var} not set')
+    return root
+
+
 @pytest.fixture(scope='session')
 def upstream_testdata():
-    root = find_upstream_testdata()
-    if root is None:
-        pytest.skip(f'real samples absent: no shared/upstream_testdata beside the checkout or '
-                    f'its parents, and {ENV_VAR} not set')
-    return root
+    return _shared_or_skip(find_upstream_testdata(), 'real samples', 'upstream_testdata',
+                           ENV_VAR)
+
+
+@pytest.fixture(scope='session')
+def apollocar3d_eval():
+    """The official ApolloCar3D evaluator's test data (tests/support/apollocar3d_eval)."""
+    return _shared_or_skip(_apollocar3d_eval.find_apollocar3d_eval(),
+                           'official ApolloCar3D test data', 'apollocar3d_eval',
+                           _apollocar3d_eval.ENV_VAR)

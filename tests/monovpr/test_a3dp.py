@@ -22,19 +22,10 @@ from mono3d_plugins.monovpr.a3dp import (
     pose_distances,
     summarize,
 )
-from tests.support.apollocar3d_eval import ENV_VAR, find_apollocar3d_eval, read_expected
+from tests.support.apollocar3d_eval import read_expected
 
 BASE = [0.15, -0.05, 1.2, 2.0, 1.5, 20.0]  # an arbitrary, non-trivial true pose
 LARGE = 300.0 ** 2  # an area in the 'large' range
-
-
-@pytest.fixture(scope='module')
-def apollocar3d_eval():
-    root = find_apollocar3d_eval()
-    if root is None:
-        pytest.skip(f'official ApolloCar3D test data absent: no shared/apollocar3d_eval beside '
-                    f'the checkout or its parents, and {ENV_VAR} not set')
-    return root
 
 
 def entry(dt_poses, gt_poses, scores=None, dt_areas=None, gt_areas=None, shape=None, **kw):

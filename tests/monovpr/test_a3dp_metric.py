@@ -16,7 +16,7 @@ from pycocotools import mask as mask_utils
 
 from mono3d_plugins.monovpr import A3DPMetric
 from mono3d_plugins.monovpr.silhouette_iou import SilhouetteViews
-from tests.support.apollocar3d_eval import ENV_VAR, find_apollocar3d_eval, read_expected
+from tests.support.apollocar3d_eval import read_expected
 from tests.support.meshes import BOX_FACES, box_vertices, write_box_shape_basis
 
 HALF_EXTENTS = [(2.3, 0.8, 1.0), (1.9, 0.75, 0.9)]  # car 0, car 1
@@ -168,15 +168,6 @@ def test_bad_input_is_named(basis_file):
     ds = sample(4, POSES[:1], [5], POSES[:1], [0.9], pred_car_ids=[0])
     with pytest.raises(KeyError, match='true car_id 5'):
         paper_metric(basis_file).process({}, [ds.to_dict()])
-
-
-@pytest.fixture(scope='module')
-def apollocar3d_eval():
-    root = find_apollocar3d_eval()
-    if root is None:
-        pytest.skip(f'official ApolloCar3D test data absent: no shared/apollocar3d_eval beside '
-                    f'the checkout or its parents, and {ENV_VAR} not set')
-    return root
 
 
 def test_official_mode_reproduces_the_official_evaluator(apollocar3d_eval):

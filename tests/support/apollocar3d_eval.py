@@ -5,9 +5,10 @@ The folder holds ``det3d_gt/`` and ``det3d_res/`` (57 ground-truth / result json
 twelve numbers ApolloScape's ``eval_car_instances.py`` prints for them). It is read in place,
 never copied; found beside the checkout or one of its parents, or at ``$MONO3D_APOLLOCAR3D_EVAL``.
 """
-import os
 from pathlib import Path
 from typing import Dict, Optional
+
+from .upstream_samples import find_shared_folder
 
 ENV_VAR = 'MONO3D_APOLLOCAR3D_EVAL'
 
@@ -15,15 +16,7 @@ ENV_VAR = 'MONO3D_APOLLOCAR3D_EVAL'
 def find_apollocar3d_eval() -> Optional[Path]:
     """The folder, or None: ``$MONO3D_APOLLOCAR3D_EVAL``, else ``shared/apollocar3d_eval``
     beside the checkout or beside any of its parents."""
-    env = os.environ.get(ENV_VAR)
-    if env:
-        return Path(env) if Path(env).is_dir() else None
-    checkout = Path(__file__).resolve().parents[2]
-    for parent in checkout.parents:
-        candidate = parent / 'shared' / 'apollocar3d_eval'
-        if candidate.is_dir():
-            return candidate
-    return None
+    return find_shared_folder('apollocar3d_eval', ENV_VAR)
 
 
 def read_expected(root: Path) -> Dict[str, float]:

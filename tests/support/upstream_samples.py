@@ -39,21 +39,26 @@ NUSCENES_BACK_LEFT = ('samples/CAM_BACK_LEFT/'
                       'n015-2018-07-18-11-07-57+0800__CAM_BACK_LEFT__1531883530447423.jpg')
 
 
-def find_upstream_testdata() -> Optional[Path]:
-    """Locate the upstream test data folder, or return None.
+def find_shared_folder(name: str, env_var: str) -> Optional[Path]:
+    """Locate ``shared/<name>``, or return None.
 
-    Order: ``$MONO3D_UPSTREAM_TESTDATA``; then ``shared/upstream_testdata`` beside the
-    checkout or beside any of its parents (the working directory plays no part).
+    Order: ``$<env_var>``; then ``shared/<name>`` beside the checkout or beside any of its
+    parents (the working directory plays no part).
     """
-    env = os.environ.get(ENV_VAR)
+    env = os.environ.get(env_var)
     if env:
         return Path(env) if Path(env).is_dir() else None
     checkout = Path(__file__).resolve().parents[2]
     for parent in checkout.parents:
-        candidate = parent / 'shared' / 'upstream_testdata'
+        candidate = parent / 'shared' / name
         if candidate.is_dir():
             return candidate
     return None
+
+
+def find_upstream_testdata() -> Optional[Path]:
+    """Locate the upstream test data folder (:func:`find_shared_folder`), or return None."""
+    return find_shared_folder('upstream_testdata', ENV_VAR)
 
 
 def _require_testdata(root: Optional[os.PathLike]) -> Path:
