@@ -1,11 +1,31 @@
-"""MonoVPR (Li et al.): monocular vehicle pose and shape, HDCA and BIMR, on ApolloCar3D.
+"""MonoVPR (Li et al.): monocular vehicle pose and shape reconstruction on ApolloCar3D.
 
-Modules (registered on import): :class:`A3DPMetric` (METRICS), ApolloCar3D's instance 3D AP
+Data side (registered on import): :class:`ApolloCar3DDataset` (DATASETS);
+:class:`LoadApolloCar3DAnnotations`, :class:`ResizeWithCam2Img`, :class:`PackMonoVPRInputs`
+(TRANSFORMS). Tools (not registered): :func:`convert_apollocar3d`
+(``mono3d-convert apollocar3d``: raw layout -> infos with rendered masks) and
+:func:`build_shape_basis` (``mono3d-convert apollocar3d-shape-basis``: CAD models
+re-meshed to one topology, PCA -> template and basis). The rotations and the mesh
+rasteriser are shared maths: :mod:`mono3d_plugins.geometry.rotations`,
+:mod:`mono3d_plugins.geometry.mesh_raster`; the raw layout IO
+:mod:`mono3d_plugins.datasets.apollocar3d_raw`.
+
+Metric (registered on import): :class:`A3DPMetric` (METRICS), ApolloCar3D's instance 3D AP
 (A3DP-Abs / A3DP-Rel) in the paper's mode (silhouette IoU over rendered views) and the
 official one (ApolloScape's evaluator, car-id similarity matrix), with MonoVPR's
 per-distance table. Its maths: :mod:`.a3dp` (criteria, matching, AP, summaries) and
 :mod:`.silhouette_iou` (mean silhouette IoU of two meshes over N views).
 """
 from .a3dp_metric import A3DPMetric
+from .apollocar3d_convert import convert_apollocar3d
+from .apollocar3d_dataset import ApolloCar3DDataset
+from .apollocar3d_transforms import (
+    LoadApolloCar3DAnnotations,
+    PackMonoVPRInputs,
+    ResizeWithCam2Img,
+)
+from .shape_basis import build_shape_basis
 
-__all__ = ['A3DPMetric']
+__all__ = ['A3DPMetric', 'ApolloCar3DDataset', 'LoadApolloCar3DAnnotations',
+           'PackMonoVPRInputs', 'ResizeWithCam2Img', 'build_shape_basis',
+           'convert_apollocar3d']
