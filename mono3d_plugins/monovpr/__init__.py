@@ -1,14 +1,41 @@
-"""MonoVPR (Li et al.): monocular vehicle pose and shape by HDCA and BIMR, on ApolloCar3D.
+"""MonoVPR (Li et al.): monocular vehicle pose and shape reconstruction on ApolloCar3D.
 
-Modules (registered on import, MODELS): :class:`MonoVPR` detector (a Mask R-CNN),
+Model (registered on import, MODELS): :class:`MonoVPR` detector (a Mask R-CNN),
 :class:`MonoVPRRoIHead` (mmdet's StandardRoIHead plus the 3D branches), :class:`HDCAHead`
 (hierarchical dual-context attention, translation), :class:`BIMRHead` (bounded iterative mesh
 refiner, shape). The losses (:mod:`.losses`) and the distance-based 3D NMS (:mod:`.nms3d`) are
-functions; rotations come from :mod:`mono3d_plugins.geometry.rotations`.
+functions.
+
+Data side (registered on import): :class:`ApolloCar3DDataset` (DATASETS);
+:class:`LoadApolloCar3DAnnotations`, :class:`ResizeWithCam2Img`, :class:`PackMonoVPRInputs`
+(TRANSFORMS). Tools (not registered): :func:`convert_apollocar3d`
+(``mono3d-convert apollocar3d``: raw layout -> infos with rendered masks) and
+:func:`build_shape_basis` (``mono3d-convert apollocar3d-shape-basis``: CAD models
+re-meshed to one topology, PCA -> template and basis). The rotations and the mesh
+rasteriser are shared maths: :mod:`mono3d_plugins.geometry.rotations`,
+:mod:`mono3d_plugins.geometry.mesh_raster`; the raw layout IO
+:mod:`mono3d_plugins.datasets.apollocar3d_raw`.
+
+Metric (registered on import): :class:`A3DPMetric` (METRICS), ApolloCar3D's instance 3D AP
+(A3DP-Abs / A3DP-Rel) in the paper's mode (silhouette IoU over rendered views) and the
+official one (ApolloScape's evaluator, car-id similarity matrix), with MonoVPR's
+per-distance table. Its maths: :mod:`.a3dp` (criteria, matching, AP, summaries) and
+:mod:`.silhouette_iou` (mean silhouette IoU of two meshes over N views).
 """
+from .a3dp_metric import A3DPMetric
+from .apollocar3d_convert import convert_apollocar3d
+from .apollocar3d_dataset import ApolloCar3DDataset
+from .apollocar3d_transforms import (
+    LoadApolloCar3DAnnotations,
+    PackMonoVPRInputs,
+    ResizeWithCam2Img,
+)
 from .bimr_head import BIMRHead
 from .hdca_head import HDCAHead
 from .monovpr_detector import MonoVPR
 from .monovpr_roi_head import MonoVPRRoIHead
+from .shape_basis import build_shape_basis
 
-__all__ = ['BIMRHead', 'HDCAHead', 'MonoVPR', 'MonoVPRRoIHead']
+__all__ = ['A3DPMetric', 'ApolloCar3DDataset', 'BIMRHead', 'HDCAHead',
+           'LoadApolloCar3DAnnotations', 'MonoVPR', 'MonoVPRRoIHead', 'PackMonoVPRInputs',
+           'ResizeWithCam2Img', 'build_shape_basis', 'convert_apollocar3d']
