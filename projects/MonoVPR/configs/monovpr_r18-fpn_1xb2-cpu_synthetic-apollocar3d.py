@@ -30,7 +30,7 @@ model = dict(
 train_pipeline = [
     dict(type='LoadImageFromFile'),
     dict(type='LoadApolloCar3DAnnotations'),
-    dict(type='Resize3D', scale=img_scale, keep_ratio=True),
+    dict(type='ResizeWithCam2Img', scale=img_scale, keep_ratio=True),
     dict(type='PackMonoVPRInputs'),
 ]
 test_pipeline = train_pipeline

@@ -2,7 +2,8 @@
 # `mono3d-convert apollocar3d` (infos with boxes, masks, poses, car ids) and the shape basis
 # of `mono3d-convert apollocar3d-shape-basis` (the .npz BIMR and the A3DP metric share).
 # Images are resized to half resolution (1692 x 1355, ours: the paper gives no input size;
-# Resize3D scales cam2img with the image); no flips (a flip would have to mirror the poses).
+# ResizeWithCam2Img scales cam2img with the image); no flips (a flip would have to mirror
+# the poses).
 data_root = 'data/apollocar3d/'
 shape_basis = data_root + 'shape_basis.npz'
 img_scale = (1692, 1355)
@@ -10,7 +11,7 @@ dataset_type = 'ApolloCar3DDataset'
 train_pipeline = [
     dict(type='LoadImageFromFile'),
     dict(type='LoadApolloCar3DAnnotations'),
-    dict(type='Resize3D', scale=img_scale, keep_ratio=True),
+    dict(type='ResizeWithCam2Img', scale=img_scale, keep_ratio=True),
     dict(type='PackMonoVPRInputs'),
 ]
 test_pipeline = train_pipeline  # the test pipeline keeps the annotations: A3DP reads them

@@ -1,0 +1,31 @@
+"""MonoVPR's CPU config through mmdet3d's own tools/train.py and tools/test.py (slow): the
+synthetic mesh world written in ApolloCar3D's raw layout, converted to infos and a shape
+basis by the room's tools, trained a few iterations, then tested with A3DP."""
+import math
+
+import pytest
+
+from mono3d_plugins.monovpr import convert_apollocar3d
+from mono3d_plugins.monovpr.shape_basis import shape_basis_from_root
+from mono3d_plugins.synthetic.mesh_world import generate_mesh_world
+from tests.support.tool_runs import run_test, run_train, write_config
+
+pytestmark = pytest.mark.slow
+
+CPU = 'MonoVPR/monovpr_r18-fpn_1xb2-cpu_synthetic-apollocar3d'
+
+
+def test_cpu_config_trains_and_tests_with_a3dp(tmp_path):
+    root = tmp_path / 'world'
+    generate_mesh_world(str(root), train=6, val=2, seed=3, num_models=3, max_cars=3,
+                        progress=False)
+    convert_apollocar3d(str(root), str(root), progress=False)
+    shape_basis_from_root(str(root), str(root / 'shape_basis.npz'), progress=False)
+    cfg = write_config(tmp_path / 'cfg.py', CPU, '')
+    env = {'MONO3D_SYNTH_ROOT': f'{root}/'}
+    checkpoint = run_train(cfg, tmp_path / 'train', env)  # 3 iterations of batch 2
+    metrics = run_test(cfg, checkpoint, tmp_path / 'test', env)
+    for kind in ('Abs', 'Rel'):
+        for stat in ('mean', 'c-l', 'c-s'):
+            value = metrics[f'A3DP/{kind}_{stat}']
+            assert math.isfinite(value) and 0.0 <= value <= 100.0
