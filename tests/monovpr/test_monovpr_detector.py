@@ -39,6 +39,16 @@ def test_loss_terms_and_gradients():
         assert any(g is not None and g.abs().sum() > 0 for g in grads), name
 
 
+@pytest.mark.parametrize('mode', ['euler', 'quaternion'])
+def test_spatial_loss_alone_trains_the_rotation_head(mode):
+    """L_3D builds R from the predicted rotation differentiably (BAAM's did not)."""
+    model = build(rotation_mode=mode)
+    inputs, samples = tiny_batch()
+    model.roi_head.loss_3d(model.extract_feat(inputs), samples)['loss_spatial'].backward()
+    last = model.roi_head.rotation_head[-1].weight.grad
+    assert last is not None and last.abs().sum() > 0
+
+
 def test_loss_weights_are_applied():
     inputs, samples = tiny_batch()
     torch.manual_seed(1)
