@@ -143,7 +143,6 @@ class MonoVPRRoIHead(StandardRoIHead):
         lookup[car_ids] = torch.arange(len(car_ids))
         self.register_buffer('car_id_to_model', lookup)
         self.register_buffer('model_car_ids', car_ids)
-        self.register_buffer('faces', basis['faces'].long())
         self.obj_roi_extractor = (MODELS.build(obj_roi_extractor) if obj_roi_extractor
                                   else self.mask_roi_extractor)
         self.object_encoder = ObjectEncoder(self.obj_roi_extractor.out_channels,
