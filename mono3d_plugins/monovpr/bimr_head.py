@@ -14,6 +14,11 @@ Shapes: ``N`` objects, ``D`` object-feature channels, ``K`` basis shapes, ``V`` 
 * Eq. 10: ``M_final = w1 M_base + w2 O(T)`` with learnable scalars ``w1``, ``w2`` (initialised
   at 1; ``learnable_fusion=False`` keeps them at 1, the paper's Table 7 "fixed weights").
 
+Eq. 5's softmax keeps ``W_V`` on the simplex, so ``M_base`` lies in the convex hull of
+``M_s + V_k``: right for a basis of the CAD models' deviations from their mean (BAAM's 79
+models), too narrow for a PCA basis (directions used with either sign);
+``basis_weighting='linear'`` drops the softmax for such a basis (an option, not the paper's).
+
 ``num_iters=0`` keeps the single unbounded offset ``O(0)``; ``with_offsets=False`` drops the
 offset branch (``M_final = w1 M_base``), which is the single-step template deformation of the
 BAAM baseline (Table 2's "Baseline" shape stream).
@@ -55,13 +60,14 @@ class BIMRHead(BaseModule):
         offset_bound: the factor before tanh in Eq. 9 (paper: 0.5).
         learnable_fusion: learn ``w1``, ``w2`` of Eq. 10 (paper), else fix both at 1.
         with_offsets: build the offset branch (Eqs. 7-9); False is the baseline.
+        basis_weighting: 'softmax' (Eq. 5, the paper) or 'linear' (``W_V = Linear(X*)``).
     """
 
     def __init__(self, in_channels: int, template: Tensor, basis: Tensor,
                  num_mha_layers: int = 2, num_concepts: int = 16, num_heads: int = 4,
                  num_iters: int = 3, offset_hidden: int = 64, offset_bound: float = 0.5,
                  learnable_fusion: bool = True, with_offsets: bool = True,
-                 init_cfg: Optional[dict] = None) -> None:
+                 basis_weighting: str = 'softmax', init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
         template = torch.as_tensor(template, dtype=torch.float32)
         basis = torch.as_tensor(basis, dtype=torch.float32)
@@ -70,6 +76,10 @@ class BIMRHead(BaseModule):
         if basis.ndim != 3 or basis.shape[1:] != template.shape:
             raise ValueError(f'BIMRHead: basis must be (K, {template.shape[0]}, 3), '
                              f'got {tuple(basis.shape)}')
+        if basis_weighting not in ('softmax', 'linear'):
+            raise ValueError(f"BIMRHead: basis_weighting must be 'softmax' or 'linear', "
+                             f'got {basis_weighting!r}')
+        self.basis_weighting = basis_weighting
         if num_iters < 0:
             raise ValueError(f'BIMRHead: num_iters must be >= 0, got {num_iters}')
         self.register_buffer('template', template)
@@ -121,7 +131,9 @@ class BIMRHead(BaseModule):
         basis_weights=W_V (N, K), offsets=[O(0)..O(T)] (each (N, V, 3); empty without the
         offset branch))."""
         enhanced = self.enhance(feats)
-        weights = self.basis_weights(enhanced).softmax(dim=-1)
+        weights = self.basis_weights(enhanced)
+        if self.basis_weighting == 'softmax':
+            weights = weights.softmax(dim=-1)
         base = self.template + torch.einsum('nk,kvc->nvc', weights, self.basis)
         w1, w2 = self.fusion_weights
         if not self.with_offsets:

@@ -29,6 +29,20 @@ def test_template_branch_and_fusion_written_out():
     assert len(out['offsets']) == 4  # O(0) .. O(3): T = 3 by default
 
 
+def test_linear_basis_weighting():
+    """basis_weighting='linear': W_V = Linear(X*), any sign (for a PCA basis)."""
+    head, basis = small_head(basis_weighting='linear', with_offsets=False)
+    feats = torch.randn(4, 16)
+    out = head(feats)
+    weights = head.basis_weights(head.enhance(feats))
+    torch.testing.assert_close(out['basis_weights'], weights)
+    assert (weights < 0).any()
+    torch.testing.assert_close(out['base'], torch.as_tensor(basis['template']) + torch.einsum(
+        'nk,kvc->nvc', weights, torch.as_tensor(basis['basis'])))
+    with pytest.raises(ValueError, match='basis_weighting'):
+        small_head(basis_weighting='sigmoid')
+
+
 def test_offset_loop_written_out_and_bounded():
     """Eqs. 7-9 by hand, and |O(t) - O(t-1)| <= 0.5 even with a saturating update MLP."""
     head, _ = small_head(num_iters=4)
