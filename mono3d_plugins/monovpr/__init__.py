@@ -1,5 +1,11 @@
 """MonoVPR (Li et al.): monocular vehicle pose and shape reconstruction on ApolloCar3D.
 
+Model (registered on import, MODELS): :class:`MonoVPR` detector (a Mask R-CNN),
+:class:`MonoVPRRoIHead` (mmdet's StandardRoIHead plus the 3D branches), :class:`HDCAHead`
+(hierarchical dual-context attention, translation), :class:`BIMRHead` (bounded iterative mesh
+refiner, shape). The losses (:mod:`.losses`) and the distance-based 3D NMS (:mod:`.nms3d`) are
+functions.
+
 Interface notes (data side, against ``MONOVPR_INTERFACE.md``): resizing is
 :class:`ResizeWithCam2Img` (upstream ``Resize3D`` derives from mmcv's ``Resize`` and resizes
 neither mmdet's boxes nor masks); ``gt_instances.bboxes`` are mmdet ``HorizontalBoxes``; cars
@@ -19,7 +25,14 @@ re-meshed to one topology, PCA -> template and basis). The rotations and the mes
 rasteriser are shared maths: :mod:`mono3d_plugins.geometry.rotations`,
 :mod:`mono3d_plugins.geometry.mesh_raster`; the raw layout IO
 :mod:`mono3d_plugins.datasets.apollocar3d_raw`.
+
+Metric (registered on import): :class:`A3DPMetric` (METRICS), ApolloCar3D's instance 3D AP
+(A3DP-Abs / A3DP-Rel) in the paper's mode (silhouette IoU over rendered views) and the
+official one (ApolloScape's evaluator, car-id similarity matrix), with MonoVPR's
+per-distance table. Its maths: :mod:`.a3dp` (criteria, matching, AP, summaries) and
+:mod:`.silhouette_iou` (mean silhouette IoU of two meshes over N views).
 """
+from .a3dp_metric import A3DPMetric
 from .apollocar3d_convert import convert_apollocar3d
 from .apollocar3d_dataset import ApolloCar3DDataset
 from .apollocar3d_transforms import (
@@ -27,7 +40,12 @@ from .apollocar3d_transforms import (
     PackMonoVPRInputs,
     ResizeWithCam2Img,
 )
+from .bimr_head import BIMRHead
+from .hdca_head import HDCAHead
+from .monovpr_detector import MonoVPR
+from .monovpr_roi_head import MonoVPRRoIHead
 from .shape_basis import build_shape_basis
 
-__all__ = ['ApolloCar3DDataset', 'LoadApolloCar3DAnnotations', 'PackMonoVPRInputs',
+__all__ = ['A3DPMetric', 'ApolloCar3DDataset', 'BIMRHead', 'HDCAHead',
+           'LoadApolloCar3DAnnotations', 'MonoVPR', 'MonoVPRRoIHead', 'PackMonoVPRInputs',
            'ResizeWithCam2Img', 'build_shape_basis', 'convert_apollocar3d']
