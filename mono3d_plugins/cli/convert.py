@@ -40,8 +40,12 @@ def build_parser() -> argparse.ArgumentParser:
                             'trimesh format); default an icosphere')
     basis.add_argument('--subdivisions', type=int, default=3,
                        help='icosphere subdivisions of the default template (3: 642 vertices)')
+    basis.add_argument('--basis', choices=('models', 'pca'), default='models',
+                       help="'models': every model's offset from the mean, for Eq. 5's softmax "
+                            "(default, the paper's); 'pca': principal directions, for "
+                            "BIMRHead(basis_weighting='linear')")
     basis.add_argument('--components', type=int, default=None,
-                       help='number of PCA directions K (default: models - 1)')
+                       help="number of PCA directions K with --basis pca (default: models - 1)")
     basis.add_argument('--no-progress', action='store_true', help='hide the progress bar')
     return parser
 
@@ -68,6 +72,7 @@ def main(argv: Optional[List[str]] = None) -> int:
             res = shape_basis_from_root(args.root, args.out, template=args.template,
                                         subdivisions=args.subdivisions,
                                         num_components=args.components,
+                                        basis=args.basis,
                                         progress=not args.no_progress)
             print(f'{args.out}: {len(res["car_ids"])} models, {res["template"].shape[0]} '
                   f'vertices, {res["faces"].shape[0]} faces, K = {len(res["basis"])}, '

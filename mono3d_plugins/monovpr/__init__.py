@@ -12,8 +12,9 @@ neither mmdet's boxes nor masks); ``gt_instances.bboxes`` are mmdet ``Horizontal
 with no visible pixel have ``ignore_flag = 1`` and are packed into ``ignored_instances``;
 info instances also carry ``area`` (visible pixels) and ``visible_rate``; ``img_path`` is
 relative to ``data_prefix['img']`` (default ``'images/'``); the basis ``.npz`` also holds
-``explained_variance`` and ``surface_distance``, its ``basis`` rows are principal
-directions times their standard deviation; :class:`~mono3d_plugins.geometry.MeshRaster`
+``basis_type``, ``explained_variance`` and ``surface_distance``; its ``basis`` rows are the
+models' offsets from their mean (default, so that Eq. 5's softmax spans the models' convex
+hull) or principal directions times their standard deviation (``--basis pca``); :class:`~mono3d_plugins.geometry.MeshRaster`
 also gives each mesh's silhouette pixel count (``coverage``).
 
 Data side (registered on import): :class:`ApolloCar3DDataset` (DATASETS);
@@ -21,7 +22,7 @@ Data side (registered on import): :class:`ApolloCar3DDataset` (DATASETS);
 (TRANSFORMS). Tools (not registered): :func:`convert_apollocar3d`
 (``mono3d-convert apollocar3d``: raw layout -> infos with rendered masks) and
 :func:`build_shape_basis` (``mono3d-convert apollocar3d-shape-basis``: CAD models
-re-meshed to one topology, PCA -> template and basis). The rotations and the mesh
+re-meshed to one topology -> template and basis). The rotations and the mesh
 rasteriser are shared maths: :mod:`mono3d_plugins.geometry.rotations`,
 :mod:`mono3d_plugins.geometry.mesh_raster`; the raw layout IO
 :mod:`mono3d_plugins.datasets.apollocar3d_raw`.

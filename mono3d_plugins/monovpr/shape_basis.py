@@ -14,15 +14,21 @@ surface point to ``s_i``. The result lies on the model surface and keeps the tem
 faces; a model that is an axis scaling of the template is recovered exactly, one that
 differs by offsets along the normals up to the offsets' tangential part.
 
-**PCA** (:func:`pca_basis`): with the re-meshed models ``X`` (M, V, 3), the template of
-Eq. 6 is their mean ``M_s``, the basis ``V`` (K, V, 3) the first ``K`` principal
-directions, each scaled by its standard deviation over the models (``M_s + sum_k a_k V_k``
-with ``a ~ N(0, 1)`` spans the models' spread); ``K`` defaults to ``M - 1`` (all
-directions: the models are reproduced exactly).
+**The basis** (``basis=``): Eq. 5 weights the basis with a softmax, so ``M_base = M_s +
+sum_k w_k V_k`` with ``w >= 0``, ``sum_k w_k = 1``. With ``basis='models'`` (default, the
+paper's and BAAM's choice) ``M_s`` is the mean of the re-meshed models ``X`` (M, V, 3) and
+``V_k = X_k - M_s`` (K = M): the softmax then spans exactly the convex hull of the CAD
+models, and a one-hot ``w`` gives model ``k`` back. With ``basis='pca'``
+(:func:`pca_basis`) ``V`` (K, V, 3) holds the first ``K`` principal directions, each scaled
+by its standard deviation over the models (``M_s + sum_k a_k V_k`` with ``a ~ N(0, 1)``
+spans the models' spread; ``K`` defaults to ``M - 1``); a PCA basis is meant for signed
+coefficients, i.e. ``BIMRHead(basis_weighting='linear')``, since a softmax over it only
+reaches a small part of the shape space.
 
 The ``.npz`` (the room's interface): ``template`` (V, 3), ``basis`` (K, V, 3), ``faces``
-(F, 3) 0-indexed, ``model_vertices`` (M, V, 3), ``car_ids`` (M,), plus
-``explained_variance`` (K,) (fraction of the total variance per direction) and
+(F, 3) 0-indexed, ``model_vertices`` (M, V, 3), ``car_ids`` (M,), ``basis_type``
+(``'models'`` / ``'pca'``), plus ``explained_variance`` (fraction of the models' total
+variance per principal direction, whatever the basis: how many shape directions there are) and
 ``surface_distance`` (M,) (mean distance of each re-meshed model's vertices to its CAD
 surface, m). All in the object frame of the poses (the ``.pkl`` x / y flip applied).
 """
@@ -37,7 +43,8 @@ from tqdm import tqdm
 
 from ..datasets.apollocar3d_raw import CAR_MODEL_NAMES, read_car_model
 
-__all__ = ['build_shape_basis', 'default_template', 'load_template', 'pca_basis',
+__all__ = ['BASIS_TYPES', 'build_shape_basis', 'default_template', 'load_template',
+           'model_offset_basis', 'pca_basis',
            'shape_basis_from_root', 'shrink_wrap']
 
 
@@ -106,6 +113,22 @@ def shrink_wrap(template: np.ndarray, template_faces: np.ndarray, model_vertices
     return out, float(np.mean(distance))
 
 
+BASIS_TYPES = ('models', 'pca')
+
+
+def model_offset_basis(models: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """``M_s`` (V, 3) = the mean model and ``V`` (M, V, 3) = every model's offset from it.
+
+    Under Eq. 5's softmax weights, ``M_s + w V`` is the convex combination ``w X`` of the
+    models (module doc).
+
+    Args:
+        models: ``(M, V, 3)`` re-meshed models.
+    """
+    mean = models.mean(0)
+    return mean, models - mean
+
+
 def pca_basis(models: np.ndarray, num_components: Optional[int] = None
               ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``M_s`` (V, 3), ``V`` (K, V, 3) (directions times their std), explained variance (K,).
@@ -132,21 +155,28 @@ def pca_basis(models: np.ndarray, num_components: Optional[int] = None
 def build_shape_basis(models: Sequence[Tuple[int, np.ndarray, np.ndarray]],
                       template: Tuple[np.ndarray, np.ndarray],
                       num_components: Optional[int] = None, progress: bool = True,
-                      names: Optional[Sequence[str]] = None) -> Dict[str, np.ndarray]:
-    """Shrink-wrap every model, then PCA (module doc).
+                      names: Optional[Sequence[str]] = None,
+                      basis: str = 'models') -> Dict[str, np.ndarray]:
+    """Shrink-wrap every model, then build the basis (module doc).
 
     Args:
         models: ``[(car_id, vertices (V_m, 3), faces (F_m, 3) 0-indexed), ...]``.
         template: ``(vertices (V, 3), faces (F, 3))``.
-        num_components: ``K`` of :func:`pca_basis`.
+        num_components: ``K`` of :func:`pca_basis` (``basis='pca'`` only).
         progress: show a progress bar.
         names: names of the models for errors (default ``car <id>``).
+        basis: ``'models'`` (:func:`model_offset_basis`, default) or ``'pca'``.
 
     Returns:
         dict: the arrays of the ``.npz`` (module doc).
     """
     if not models:
         raise ValueError('build_shape_basis: no car models given')
+    if basis not in BASIS_TYPES:
+        raise ValueError(f'build_shape_basis: basis must be one of {BASIS_TYPES}, got {basis!r}')
+    if basis == 'models' and num_components is not None:
+        raise ValueError("build_shape_basis: num_components applies to basis='pca' only "
+                         '(the models basis has one direction per model)')
     t_verts, t_faces = template
     remeshed, dist = [], []
     for i, (car_id, verts, faces) in enumerate(tqdm(models, desc='shrink-wrap', unit='model',
@@ -156,8 +186,13 @@ def build_shape_basis(models: Sequence[Tuple[int, np.ndarray, np.ndarray]],
         remeshed.append(out)
         dist.append(d)
     remeshed = np.stack(remeshed)
-    mean, basis, explained = pca_basis(remeshed, num_components)
-    return dict(template=mean, basis=basis, faces=np.asarray(t_faces, np.int64),
+    if basis == 'models':
+        mean, directions = model_offset_basis(remeshed)
+        explained = pca_basis(remeshed)[2]
+    else:
+        mean, directions, explained = pca_basis(remeshed, num_components)
+    return dict(template=mean, basis=directions, basis_type=np.array(basis),
+                faces=np.asarray(t_faces, np.int64),
                 model_vertices=remeshed,
                 car_ids=np.array([m[0] for m in models], dtype=np.int64),
                 explained_variance=explained, surface_distance=np.array(dist))
@@ -165,7 +200,8 @@ def build_shape_basis(models: Sequence[Tuple[int, np.ndarray, np.ndarray]],
 
 def shape_basis_from_root(root: str, out_file: str, template: Optional[str] = None,
                           subdivisions: int = 3, num_components: Optional[int] = None,
-                          flip_xy: bool = True, progress: bool = True) -> Dict[str, np.ndarray]:
+                          flip_xy: bool = True, progress: bool = True,
+                          basis: str = 'models') -> Dict[str, np.ndarray]:
     """Build the basis of every ``<root>/car_models/*.pkl`` of ApolloCar3D's table, write it.
 
     Args:
@@ -174,9 +210,10 @@ def shape_basis_from_root(root: str, out_file: str, template: Optional[str] = No
         template: a template mesh file (:func:`load_template`); default an icosphere of
             ``subdivisions``.
         subdivisions: of the default template.
-        num_components: ``K`` (default ``M - 1``).
+        num_components: ``K`` of ``basis='pca'`` (default ``M - 1``).
         flip_xy: the official ``.pkl`` x / y flip.
         progress: show a progress bar.
+        basis: ``'models'`` (default) or ``'pca'`` (module doc).
     """
     known = {name: k for k, name in enumerate(CAR_MODEL_NAMES)}
     paths = sorted(glob.glob(osp.join(root, 'car_models', '*.pkl')))
@@ -189,7 +226,8 @@ def shape_basis_from_root(root: str, out_file: str, template: Optional[str] = No
     models = [(known[osp.splitext(osp.basename(p))[0]], *read_car_model(p, flip_xy))
               for p in paths]
     tmpl = load_template(template) if template else default_template(subdivisions)
-    result = build_shape_basis(models, tmpl, num_components, progress, names=paths)
+    result = build_shape_basis(models, tmpl, num_components, progress, names=paths,
+                               basis=basis)
     os.makedirs(osp.dirname(osp.abspath(out_file)), exist_ok=True)
     np.savez(out_file, **result)
     return result

@@ -24,7 +24,7 @@ def test_world_convert_and_basis_from_the_command_line(tmp_path, capsys):
     assert convert.main(['apollocar3d-shape-basis', '--root', root, '--out', basis,
                          '--subdivisions', '2', '--no-progress']) == 0
     with np.load(basis) as data:
-        assert data['model_vertices'].shape == (3, 162, 3) and data['basis'].shape[0] == 2
+        assert data['model_vertices'].shape == (3, 162, 3) and data['basis'].shape[0] == 3
 
 
 def test_bad_input_exits_with_the_message(tmp_path, capsys):

@@ -4,6 +4,7 @@ import pytest
 import trimesh
 
 from mono3d_plugins.monovpr.shape_basis import (
+    build_shape_basis,
     default_template,
     pca_basis,
     shape_basis_from_root,
@@ -53,14 +54,33 @@ def test_remeshed_models_reproduce_the_true_vertices(world, tmp_path):
     # the file holds the room's interface
     with np.load(out) as data:
         assert {'template', 'basis', 'faces', 'model_vertices', 'car_ids'} <= set(data.files)
-        assert data['basis'].shape == (9, 642, 3) and data['template'].shape == (642, 3)
+        assert data['basis'].shape == (10, 642, 3) and data['template'].shape == (642, 3)
+        assert str(data['basis_type']) == 'models'
         np.testing.assert_allclose(data['template'], res['model_vertices'].mean(0))
+
+
+def test_models_basis_under_a_softmax_is_the_convex_hull_of_the_models(world, tmp_path):
+    """Eq. 5-6 with softmax weights w: M_s + w V = sum_k w_k X_k; one-hot w gives model k,
+    uniform w the mean (M_s); the PCA basis is the other option."""
+    root, _ = world
+    res = shape_basis_from_root(root, str(tmp_path / 'm.npz'), subdivisions=1, progress=False)
+    models, template, basis = res['model_vertices'], res['template'], res['basis']
+    w = np.random.default_rng(0).dirichlet(np.ones(len(models)))
+    np.testing.assert_allclose(template + np.tensordot(w, basis, 1),
+                               np.tensordot(w, models, 1), atol=1e-12)
+    np.testing.assert_allclose(template + basis[3], models[3], atol=1e-12)
+    np.testing.assert_allclose(basis.sum(0), 0.0, atol=1e-12)
+    pca = shape_basis_from_root(root, str(tmp_path / 'p.npz'), subdivisions=1, basis='pca',
+                                num_components=5, progress=False)
+    assert pca['basis'].shape == (5, 42, 3) and str(pca['basis_type']) == 'pca'
+    np.testing.assert_allclose(pca['template'], template, atol=1e-12)
+    np.testing.assert_allclose(pca['explained_variance'][:5], res['explained_variance'][:5])
 
 
 def test_default_template_spans_the_same_shape_space(world, tmp_path):
     """An icosphere of another topology: on the surfaces, and still a 5-dimensional space."""
     root, gt = world
-    res = shape_basis_from_root(root, str(tmp_path / 'b.npz'), subdivisions=2,
+    res = shape_basis_from_root(root, str(tmp_path / 'b.npz'), subdivisions=2, basis='pca',
                                 num_components=6, progress=False)
     assert res['model_vertices'].shape == (10, 162, 3) and res['faces'].shape == (320, 3)
     assert res['surface_distance'].max() < 1e-9
@@ -98,3 +118,8 @@ def test_bad_input():
         shrink_wrap(verts, faces, verts * [1, 0, 1], faces, where='car 7')
     with pytest.raises(ValueError, match=r'num_components must be in \[1, 3\]'):
         pca_basis(np.zeros((3, 4, 3)), 4)
+    model = [(0, verts, faces)]
+    with pytest.raises(ValueError, match="basis must be one of"):
+        build_shape_basis(model, (verts, faces), basis='svd', progress=False)
+    with pytest.raises(ValueError, match="num_components applies to basis='pca' only"):
+        build_shape_basis(model, (verts, faces), num_components=1, progress=False)
