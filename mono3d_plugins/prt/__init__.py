@@ -10,16 +10,18 @@ computes MOTA / MOTP / IDS / IDF1 / HOTA through TrackEval.
 Data (the sample contract is in :mod:`.tracklet_dataset`): :class:`TrackletDataset` in
 DATASETS (frame t with frames t-n..t, poses, 2D boxes and track ids; KITTI tracking, Waymo and
 synthetic ego-sequence sources); :class:`LoadTrackletDepth`, :class:`AddDepthNoise` and
-:class:`PackTrackletInputs` in TRANSFORMS.
+:class:`PackTrackletInputs` in TRANSFORMS; :class:`MOTMetric` (METRICS: MOTA / MOTP / IDS /
+HOTA of a sequence-aware test pass, optionally tracking-by-detection with a 3D tracker).
 """
 from .box3d_tracker import KalmanBox3DTracker, Tracks3D
 from .depth_metric import ObjectDepthMetric
 from .kalman import BatchedKalmanFilter
+from .mot_metric import MOTMetric
 from .mot_metrics import mot_metrics
 from .sort_tracker import Sort2DTracker, Tracks2D, track_mot_detections
 from .tracklet_dataset import TrackletDataset
 from .tracklet_transforms import AddDepthNoise, LoadTrackletDepth, PackTrackletInputs
 
 __all__ = ['AddDepthNoise', 'BatchedKalmanFilter', 'KalmanBox3DTracker', 'LoadTrackletDepth',
-           'ObjectDepthMetric', 'PackTrackletInputs', 'Sort2DTracker', 'TrackletDataset',
+           'MOTMetric', 'ObjectDepthMetric', 'PackTrackletInputs', 'Sort2DTracker', 'TrackletDataset',
            'Tracks2D', 'Tracks3D', 'mot_metrics', 'track_mot_detections']

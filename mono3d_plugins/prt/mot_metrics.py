@@ -23,7 +23,7 @@ from trackeval.metrics import CLEAR, HOTA, Identity
 
 from .sort_tracker import iou_2d
 
-__all__ = ['mot_metrics', 'mot_sequence_data', 'xywh_iou']
+__all__ = ['mot_metrics', 'mot_metrics_sequences', 'mot_sequence_data', 'xywh_iou']
 
 SUMMARY_KEYS = ('MOTA', 'MOTP', 'IDSW', 'CLR_TP', 'CLR_FN', 'CLR_FP', 'MT', 'ML', 'Frag',
                 'IDF1', 'HOTA', 'DetA', 'AssA', 'LocA')
@@ -85,6 +85,19 @@ def mot_sequence_data(gt_rows: np.ndarray, track_rows: np.ndarray,
     return data
 
 
+def _summary(results: dict, num_gt_dets: int) -> Dict[str, float]:
+    out = {key: float(np.mean(results[key])) for key in SUMMARY_KEYS}
+    for key in ('IDSW', 'CLR_TP', 'CLR_FN', 'CLR_FP', 'MT', 'ML', 'Frag'):
+        out[key] = int(out[key])
+    out['num_gt_dets'] = int(num_gt_dets)
+    return out
+
+
+def _metric_classes(threshold: float):
+    config = {'THRESHOLD': float(threshold), 'PRINT_CONFIG': False}
+    return CLEAR(config), Identity(config), HOTA()
+
+
 def mot_metrics(gt_rows: np.ndarray, track_rows: np.ndarray, threshold: float = 0.5,
                 similarity: Optional[Callable] = None) -> Dict[str, float]:
     """CLEAR MOT, IDF1 and HOTA of one sequence, by TrackEval (see the module docstring).
@@ -98,12 +111,35 @@ def mot_metrics(gt_rows: np.ndarray, track_rows: np.ndarray, threshold: float = 
         ``MOTA, MOTP, IDSW, CLR_TP, CLR_FN, CLR_FP, MT, ML, Frag, IDF1, HOTA, DetA, AssA,
         LocA`` (fractions in [0, 1] and counts) and ``num_gt_dets``.
     """
-    data = mot_sequence_data(gt_rows, track_rows, similarity)
-    config = {'THRESHOLD': float(threshold), 'PRINT_CONFIG': False}
-    results = {**CLEAR(config).eval_sequence(data), **Identity(config).eval_sequence(data),
-               **HOTA().eval_sequence(data)}
-    out = {key: float(np.mean(results[key])) for key in SUMMARY_KEYS}
-    for key in ('IDSW', 'CLR_TP', 'CLR_FN', 'CLR_FP', 'MT', 'ML', 'Frag'):
-        out[key] = int(out[key])
-    out['num_gt_dets'] = data['num_gt_dets']
-    return out
+    return mot_metrics_sequences({'sequence': (gt_rows, track_rows)}, threshold, similarity)
+
+
+def mot_metrics_sequences(sequences: Dict[str, tuple], threshold: float = 0.5,
+                          similarity: Optional[Callable] = None) -> Dict[str, float]:
+    """The metrics of :func:`mot_metrics` over several sequences, combined as TrackEval does.
+
+    Args:
+        sequences: ``{name: (gt_rows, track_rows)}``; ids are per sequence.
+        threshold, similarity: as :func:`mot_metrics`.
+
+    Returns:
+        the keys of :func:`mot_metrics`; counts are summed over the sequences and the ratios
+        recomputed from the sums (TrackEval's ``combine_sequences``: MOTA from the summed
+        FN / FP / IDSW, AssA weighted by the true positives, ...).
+    """
+    metrics = _metric_classes(threshold)
+    per_seq = {name: {} for name in sequences}
+    num_gt = 0
+    for name, (gt_rows, track_rows) in sequences.items():
+        data = mot_sequence_data(gt_rows, track_rows, similarity)
+        num_gt += data['num_gt_dets']
+        for metric in metrics:
+            per_seq[name][metric.get_name()] = metric.eval_sequence(data)
+    if len(per_seq) == 1:
+        results = {k: v for res in next(iter(per_seq.values())).values() for k, v in res.items()}
+    else:
+        results = {}
+        for metric in metrics:
+            results.update(metric.combine_sequences(
+                {name: res[metric.get_name()] for name, res in per_seq.items()}))
+    return _summary(results, num_gt)
