@@ -12,16 +12,22 @@ DATASETS (frame t with frames t-n..t, poses, 2D boxes and track ids; KITTI track
 synthetic ego-sequence sources); :class:`LoadTrackletDepth`, :class:`AddDepthNoise` and
 :class:`PackTrackletInputs` in TRANSFORMS; :class:`MOTMetric` (METRICS: MOTA / MOTP / IDS /
 HOTA of a sequence-aware test pass, optionally tracking-by-detection with a 3D tracker).
+
+Refiner: :class:`PRTFusion` (MODELS) replaces the depth of any mono detector's stored boxes
+with an estimator's per-object depth along each box's viewing ray (Sec. IV-C), run by
+``tools/test.py`` with :class:`PRTFusionSequenceHook` (HOOKS).
 """
 from .box3d_tracker import KalmanBox3DTracker, Tracks3D
 from .depth_metric import ObjectDepthMetric
 from .kalman import BatchedKalmanFilter
 from .mot_metric import MOTMetric
 from .mot_metrics import mot_metrics
+from .prt_fusion import PRTFusion, PRTFusionSequenceHook
 from .sort_tracker import Sort2DTracker, Tracks2D, track_mot_detections
 from .tracklet_dataset import TrackletDataset
 from .tracklet_transforms import AddDepthNoise, LoadTrackletDepth, PackTrackletInputs
 
 __all__ = ['AddDepthNoise', 'BatchedKalmanFilter', 'KalmanBox3DTracker', 'LoadTrackletDepth',
-           'MOTMetric', 'ObjectDepthMetric', 'PackTrackletInputs', 'Sort2DTracker', 'TrackletDataset',
-           'Tracks2D', 'Tracks3D', 'mot_metrics', 'track_mot_detections']
+           'MOTMetric', 'ObjectDepthMetric', 'PRTFusion', 'PRTFusionSequenceHook',
+           'PackTrackletInputs', 'Sort2DTracker', 'TrackletDataset', 'Tracks2D', 'Tracks3D',
+           'mot_metrics', 'track_mot_detections']
