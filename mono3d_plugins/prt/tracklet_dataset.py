@@ -249,17 +249,20 @@ class TrackletDataset(Det3DDataset):
         ann_file: ``source='infos'``: a tracklet info pickle (e.g. the synthetic
             ``tracklet_infos_train.pkl``); ``'kitti_tracking'``: the split folder
             (``training``) holding ``label_02`` / ``calib`` / ``oxts`` / ``image_02``;
-            ``'waymo'``: mmdet3d's kitti-format ``waymo_infos_*.pkl``.
+            ``'waymo'``: mmdet3d's kitti-format ``waymo_infos_*.pkl``; ``'kitti_det'``:
+            mmdet3d's ``kitti_infos_*.pkl`` (single images, ``num_prev_frames=0``).
         num_prev_frames: ``n``, the previous frames of every sample (paper: 1 or 3).
-        source: ``'infos'``, ``'kitti_tracking'`` or ``'waymo'``.
+        source: ``'infos'``, ``'kitti_tracking'``, ``'waymo'`` or ``'kitti_det'``.
         association: ``'gt'`` (the annotated track ids; the paper's ground-truth association,
             Table IV) or ``'sort'`` (:class:`Sort2DTracker` on the 2D boxes, the paper's
             predicted association).
         tracker_cfg: arguments of the ``Sort2DTracker`` of ``association='sort'``
             (``min_hits`` defaults to 0 here: every box gets an id).
         sequences: optional list of sequence names to keep.
-        depth_dir: KITTI tracking only: folder (relative to the split folder) of the dense
-            depth maps ``<depth_dir>/<seq>/<frame>.png``; default ``'depth_02'``.
+        depth_dir: folder of the dense depth maps, relative to ``data_prefix['img']``: KITTI
+            tracking ``<depth_dir>/<seq>/<frame>.png`` (default ``'depth_02'``); Waymo / KITTI
+            detection ``<depth_dir>/<image stem>.png`` (default: no depth files, e.g. a depth
+            network in the model).
         camera: Waymo only: the camera key (``'CAM_FRONT'``).
         data_prefix: ``dict(img=...)``, the folder of the records' image and depth paths.
         **kwargs: :class:`~mmdet3d.datasets.Det3DDataset` arguments (``pipeline``,
@@ -274,7 +277,7 @@ class TrackletDataset(Det3DDataset):
     def __init__(self, data_root: str, ann_file: str, num_prev_frames: int = 1,
                  source: str = 'infos', association: str = 'gt',
                  tracker_cfg: Optional[dict] = None, sequences: Optional[Sequence[str]] = None,
-                 depth_dir: str = 'depth_02', camera: str = 'CAM_FRONT',
+                 depth_dir: Optional[str] = None, camera: str = 'CAM_FRONT',
                  data_prefix: Optional[dict] = None, box_type_3d: str = 'Camera',
                  modality: Optional[dict] = None, **kwargs) -> None:
         if association not in ASSOCIATIONS:

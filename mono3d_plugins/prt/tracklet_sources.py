@@ -18,22 +18,28 @@ dontcare).
   ``context_name`` and ordered by ``timestamp`` (frame = rank); ``cam2global = ego2global @
   lidar2cam^-1`` (mmdet3d's Waymo converter writes the lidar in the vehicle frame);
   instances from ``cam_instances[camera]``; no track ids (use ``association='sort'``).
+  With ``depth_dir`` the dense depth of ``<img>.jpg`` is ``<depth_dir>/<img>.png``.
+- ``'kitti_det'``: mmdet3d's KITTI detection infos (``kitti_infos_*.pkl``, v2): single images
+  (PR fusion, Table II: no previous frames), each its own sequence, pose the identity, the
+  objects of ``instances`` numbered as their track ids. With ``depth_dir`` the dense depth of
+  ``<img>.png`` is ``<depth_dir>/<img>.png``.
 """
 import math
 import os
 import os.path as osp
 from collections import defaultdict
-from typing import Dict, List, Sequence
+from typing import Dict, List, Optional, Sequence
 
 import mmengine
 import numpy as np
 
 from ..geometry import compose_poses, invert_pose, to_4x4
 
-__all__ = ['WAYMO_CLASSES', 'load_source_records', 'oxts_to_poses', 'read_kitti_tracking',
-           'read_kitti_tracking_calib', 'read_waymo_infos']
+__all__ = ['SOURCES', 'WAYMO_CLASSES', 'load_source_records', 'oxts_to_poses',
+           'read_kitti_det_infos', 'read_kitti_tracking', 'read_kitti_tracking_calib',
+           'read_waymo_infos']
 
-SOURCES = ('infos', 'kitti_tracking', 'waymo')
+SOURCES = ('infos', 'kitti_tracking', 'waymo', 'kitti_det')
 #: Class order of mmdet3d's ``WaymoDataset``.
 WAYMO_CLASSES = ('Car', 'Pedestrian', 'Cyclist')
 EARTH_RADIUS = 6378137.0
@@ -153,8 +159,40 @@ def _image_size(folder: str):
     return (None, None) if image is None else image.shape[:2]
 
 
-def read_waymo_infos(info_file: str, classes: Sequence[str], camera: str = 'CAM_FRONT'
-                     ) -> List[dict]:
+def _depth_path(depth_dir: Optional[str], img_path: str) -> Optional[str]:
+    if depth_dir is None:
+        return None
+    return osp.join(depth_dir, osp.splitext(osp.basename(img_path))[0] + '.png')
+
+
+def read_kitti_det_infos(info_file: str, classes: Sequence[str],
+                         depth_dir: Optional[str] = None) -> List[dict]:
+    """Raw records of mmdet3d's KITTI detection infos (module docstring)."""
+    data = mmengine.load(info_file)
+    names = {label: name for name, label in data['metainfo']['categories'].items()}
+    records = []
+    for info in data['data_list']:
+        cam = info['images']['CAM2']
+        instances = []
+        for k, inst in enumerate(info.get('instances', [])):
+            name = names.get(inst['bbox_label'])
+            label = classes.index(name) if name in classes else -1
+            instances.append(dict(
+                bbox=list(inst['bbox']), bbox_label=label, bbox_3d=list(inst['bbox_3d']),
+                bbox_label_3d=label, depth=float(inst['bbox_3d'][2]),
+                center_2d=list(inst['center_2d']), track_id=k))
+        records.append(dict(
+            sequence=f'{info["sample_idx"]:06d}', frame=0, timestamp=0.0,
+            images=dict(CAM2=dict(img_path=cam['img_path'],
+                                  depth_path=_depth_path(depth_dir, cam['img_path']),
+                                  height=cam.get('height'), width=cam.get('width'),
+                                  cam2img=to_4x4(cam['cam2img']).tolist())),
+            cam2global=np.eye(4), instances=instances))
+    return records
+
+
+def read_waymo_infos(info_file: str, classes: Sequence[str], camera: str = 'CAM_FRONT',
+                     depth_dir: Optional[str] = None) -> List[dict]:
     """Raw records of mmdet3d's kitti-format Waymo infos (module docstring)."""
     infos = mmengine.load(info_file)['data_list']
     by_context = defaultdict(list)
@@ -185,7 +223,8 @@ def read_waymo_infos(info_file: str, classes: Sequence[str], camera: str = 'CAM_
                     center_2d=list(inst['center_2d'])))
             records.append(dict(
                 sequence=str(context), frame=rank, timestamp=info['timestamp'],
-                images=dict(CAM2=dict(img_path=cam['img_path'], depth_path=None,
+                images=dict(CAM2=dict(img_path=cam['img_path'],
+                                      depth_path=_depth_path(depth_dir, cam['img_path']),
                                       height=cam.get('height'), width=cam.get('width'),
                                       cam2img=to_4x4(cam['cam2img']).tolist())),
                 cam2global=pose, instances=instances))
@@ -193,12 +232,16 @@ def read_waymo_infos(info_file: str, classes: Sequence[str], camera: str = 'CAM_
 
 
 def load_source_records(source: str, ann_file: str, classes: Sequence[str],
-                        depth_dir: str = 'depth_02', camera: str = 'CAM_FRONT') -> List[dict]:
-    """Dispatch to the reader of ``source`` (``'infos'``, ``'kitti_tracking'``, ``'waymo'``)."""
+                        depth_dir: Optional[str] = None, camera: str = 'CAM_FRONT'
+                        ) -> List[dict]:
+    """Dispatch to the reader of ``source`` (one of :data:`SOURCES`); ``depth_dir`` defaults
+    to ``'depth_02'`` for KITTI tracking and to none (no depth files) for the others."""
     if source == 'infos':
         return list(mmengine.load(ann_file)['data_list'])
     if source == 'kitti_tracking':
-        return read_kitti_tracking(ann_file, list(classes), depth_dir)
+        return read_kitti_tracking(ann_file, list(classes), depth_dir or 'depth_02')
     if source == 'waymo':
-        return read_waymo_infos(ann_file, list(classes), camera)
+        return read_waymo_infos(ann_file, list(classes), camera, depth_dir)
+    if source == 'kitti_det':
+        return read_kitti_det_infos(ann_file, list(classes), depth_dir)
     raise ValueError(f'TrackletDataset: source must be one of {SOURCES}, got {source!r}')

@@ -270,3 +270,18 @@ def test_real_waymo_sample(upstream_testdata):
     with pytest.raises(KeyError, match='track_id'):
         DATASETS.build(dict(type='TrackletDataset', data_root=str(waymo),
                             ann_file='waymo_infos_train.pkl', source='waymo', pipeline=[]))
+
+
+def test_real_kitti_detection_sample(upstream_testdata):
+    kitti = upstream_testdata / 'kitti'
+    ds = DATASETS.build(dict(
+        type='TrackletDataset', data_root=str(kitti), ann_file='kitti_infos_train.pkl',
+        source='kitti_det', num_prev_frames=0, depth_dir='depth',
+        data_prefix=dict(img='training/image_2'), pipeline=[PIPELINE[0]], test_mode=True))
+    info = ds.get_data_info(0)
+    assert info['frame_valid'].tolist() == [True]
+    assert info['frames'][0]['depth_path'].endswith('training/image_2/depth/000000.png')
+    ann = info['ann_info']
+    assert ann['gt_labels_3d'].tolist() == [0] and ann['track_valid'].tolist() == [[True]]
+    np.testing.assert_allclose(ann['depths'], [8.41])
+    assert ds[0]['img'].shape == (370, 1224, 3)
