@@ -361,4 +361,4 @@ class TrackletDataset(Det3DDataset):
 
 
 def _join(prefix: str, path: str) -> str:
-    return osp.join(prefix, path) if prefix else path
+    return osp.normpath(osp.join(prefix, path)) if prefix else path
