@@ -339,10 +339,13 @@ class PRTFusionHead(BaseModule):
         """
         out = self.forward(feats, tracklets)
         valid = torch.isfinite(gt_depth) & (gt_depth > 0)
-        target = torch.where(valid, gt_depth, out['depth'].detach())
-        loss = self.loss_depth(out['depth'], target, out['log_sigma'],
-                               weight=valid.to(out['depth'].dtype),
-                               avg_factor=max(int(valid.sum()), 1))
+        if valid.any():
+            target = torch.where(valid, gt_depth, out['depth'].detach())
+            loss = self.loss_depth(out['depth'], target, out['log_sigma'],
+                                   weight=valid.to(out['depth'].dtype),
+                                   avg_factor=int(valid.sum()))
+        else:   # no object with a ground truth: a zero loss that keeps the graph
+            loss = (out['depth'].sum() + out['log_sigma'].sum()) * 0
         losses = dict(loss_depth=loss, num_objects=valid.sum().to(loss.dtype))
         if self.use_pl:
             losses['num_without_patch'] = (~out['has_patch']).sum().to(loss.dtype)
