@@ -168,7 +168,8 @@ class PRTFusion(Base3DDetector):
         depth_estimator: a model config with ``predict(batch_inputs_dict, batch_data_samples)``
             returning ``pred_instances_3d.depths`` per sample (``PRTDepthEstimator``); None
             passes the boxes through (the baseline).
-        depth_estimator_checkpoint: optional checkpoint of the estimator alone (its own keys).
+        depth_estimator_checkpoint: optional checkpoint of the estimator alone (its own keys),
+            loaded before the first refinement (so that the config builds without it).
         num_prev_frames: ``n`` of the tracklets (the dataset's ``num_prev_frames``).
         tracker: the 2D tracker config (default SORT, ``min_hits=0``).
         score_threshold: detections below it are left out.
@@ -183,8 +184,7 @@ class PRTFusion(Base3DDetector):
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(data_preprocessor=data_preprocessor, init_cfg=init_cfg)
         self.depth_estimator = None if depth_estimator is None else MODELS.build(depth_estimator)
-        if depth_estimator_checkpoint is not None:
-            load_checkpoint(self.depth_estimator, depth_estimator_checkpoint, map_location='cpu')
+        self.depth_estimator_checkpoint = depth_estimator_checkpoint
         self.predictions_file = predictions
         self.num_prev_frames = int(num_prev_frames)
         self.tracker_cfg = dict(tracker or DEFAULT_TRACKER)
@@ -268,6 +268,10 @@ class PRTFusion(Base3DDetector):
             det_samples.append(det_sample)
             dets.append(det)
         if self.depth_estimator is not None:
+            if self.depth_estimator_checkpoint is not None:
+                load_checkpoint(self.depth_estimator, self.depth_estimator_checkpoint,
+                                map_location='cpu', logger='current')
+                self.depth_estimator_checkpoint = None
             estimated = self.depth_estimator.predict(batch_inputs_dict, det_samples)
         results = []
         for i, (det, det_sample) in enumerate(zip(dets, det_samples)):

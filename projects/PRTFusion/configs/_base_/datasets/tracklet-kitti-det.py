@@ -7,11 +7,10 @@ _base_ = ['./tracklet-pipelines.py']
 
 dataset_type = 'TrackletDataset'
 data_root = 'data/kitti/'
-num_prev_frames = 0
 class_names = ['Car']
 dataset = dict(type=dataset_type, data_root=data_root, source='kitti_det',
                data_prefix=dict(img='training/image_2'), depth_dir='../depth_2',
-               num_prev_frames=num_prev_frames, metainfo=dict(classes=class_names))
+               num_prev_frames=0, metainfo=dict(classes=class_names))
 train_dataloader = dict(
     batch_size=8, num_workers=4, persistent_workers=True,
     sampler=dict(type='DefaultSampler', shuffle=True),

@@ -10,7 +10,6 @@ _base_ = ['./tracklet-pipelines.py']
 
 dataset_type = 'TrackletDataset'
 data_root = 'data/kitti_tracking/'
-num_prev_frames = 1
 class_names = ['Car']
 train_sequences = ['0000', '0002', '0003', '0004', '0005', '0007', '0009', '0011', '0017',
                    '0020']
@@ -18,7 +17,7 @@ val_sequences = ['0001', '0006', '0008', '0010', '0012', '0013', '0014', '0015',
                  '0018', '0019']
 dataset = dict(type=dataset_type, data_root=data_root, ann_file='training',
                source='kitti_tracking', data_prefix=dict(img='training'),
-               depth_dir='depth_02', num_prev_frames=num_prev_frames, association='sort',
+               depth_dir='depth_02', num_prev_frames=1, association='sort',
                metainfo=dict(classes=class_names))
 train_dataloader = dict(
     batch_size=8, num_workers=4, persistent_workers=True,

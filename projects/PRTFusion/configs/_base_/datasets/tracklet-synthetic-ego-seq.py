@@ -10,13 +10,12 @@ _base_ = ['./tracklet-pipelines.py']
 
 dataset_type = 'TrackletDataset'
 data_root = '{{$MONO3D_PRT_SYNTH_ROOT:data/prt_synthetic/}}'
-num_prev_frames = 1
 class_names = ['Car']
 depth_noise = dict(type='AddDepthNoise', relative_std=0.1, pixel_std=0.02, correlation_px=16,
                    seed=0)
 synthetic_pipeline = [*_base_.train_pipeline[:3], depth_noise, _base_.train_pipeline[3]]
 dataset = dict(type=dataset_type, data_root=data_root, data_prefix=dict(img='training'),
-               num_prev_frames=num_prev_frames, association='gt',
+               num_prev_frames=1, association='gt',
                metainfo=dict(classes=class_names), pipeline=synthetic_pipeline)
 train_dataloader = dict(
     batch_size=4, num_workers=0, persistent_workers=False,

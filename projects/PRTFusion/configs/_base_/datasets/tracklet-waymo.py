@@ -8,11 +8,10 @@ _base_ = ['./tracklet-pipelines.py']
 
 dataset_type = 'TrackletDataset'
 data_root = 'data/waymo/kitti_format/'
-num_prev_frames = 1
 class_names = ['Car']
 dataset = dict(type=dataset_type, data_root=data_root, source='waymo', camera='CAM_FRONT',
                data_prefix=dict(img='training/image_0'), depth_dir='../depth_0',
-               num_prev_frames=num_prev_frames, association='sort',
+               num_prev_frames=1, association='sort',
                metainfo=dict(classes=class_names))
 train_dataloader = dict(
     batch_size=8, num_workers=4, persistent_workers=True,
