@@ -98,7 +98,9 @@ class PRTDepthEstimator(Base3DDetector):
             k = _as_tensor(meta.get('cam2img'), where, 'cam2img', (4, 4), torch.float32, device)
             cam2img.append(k.expand(t, 4, 4))
             poses = meta.get('cam2global', np.eye(4)[None].repeat(t, 0))
-            cam2global.append(_as_tensor(poses, where, 'cam2global', (t, 4, 4), torch.float32,
+            # float64: global translations (Waymo: ~1e4 m) would lose centimetres in float32
+            # before H_t^-1 H_{t-j} cancels them (the head casts the relative poses)
+            cam2global.append(_as_tensor(poses, where, 'cam2global', (t, 4, 4), torch.float64,
                                          device))
             frame_valid = _as_tensor(meta.get('frame_valid', np.ones(t, bool)), where,
                                      'frame_valid', (t, ), torch.bool, device)

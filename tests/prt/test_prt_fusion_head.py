@@ -196,3 +196,13 @@ def test_bad_configs_raise():
         bad = random_tracklets(t=2)
         bad.boxes = bad.boxes[:, :1]
         head('t', 1)(None, bad)
+
+
+def test_compensation_does_not_depend_on_where_the_global_origin_is():
+    """H_t^-1 H_{t-j} cancels the global translation (Waymo's poses are ~1e4 m from the
+    origin): the model keeps the poses in float64 for this."""
+    poses = torch.stack([yaw_pose(0.0, 0.0), yaw_pose(-0.04, -1.2, 0.1)])[None]
+    far = poses.clone()
+    far[..., :3, 3] += torch.tensor([5e4, 12.0, -3e4], dtype=torch.float64)
+    torch.testing.assert_close(ego_motion_compensation(far), ego_motion_compensation(poses),
+                               rtol=0, atol=1e-9)
