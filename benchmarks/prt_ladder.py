@@ -142,6 +142,28 @@ def centroid_reference(cfg, samples) -> dict:
     return score(model, samples)
 
 
+def association_agreement(root: str, args) -> dict:
+    """Per split and n = 1, 3: the share of (object, previous frame) history entries where SORT
+    on the 2D boxes gives the same presence and box as the ground-truth track ids."""
+    from mmdet3d.registry import DATASETS
+    out = {}
+    for split in ('train', 'val'):
+        for n in (1, 3):
+            histories = []
+            for association in ('sort', 'gt'):
+                cfg = variant_config(root, 't', n, association, args.noise, args.lr)
+                data = copy.deepcopy(cfg[f'{split}_dataloader'].dataset)
+                data.pipeline = []          # the records only
+                dataset = DATASETS.build(data)
+                infos = [dataset.get_data_info(i)['ann_info'] for i in range(len(dataset))]
+                histories.append((np.concatenate([a['track_valid'][:, 1:] for a in infos]),
+                                  np.concatenate([a['track_bboxes'][:, 1:] for a in infos])))
+            (valid_s, boxes_s), (valid_g, boxes_g) = histories
+            same = (valid_s == valid_g) & np.all(boxes_s == boxes_g, -1)
+            out[f'{split}/n{n}'] = float(same.mean())
+    return out
+
+
 def run_job(root: str, name: str, seed: int, args: dict) -> dict:
     """Train one variant with one seed and score it on the held-out sequences."""
     torch.set_num_threads(1)
@@ -180,6 +202,10 @@ def markdown(report: dict) -> str:
             values = np.array([s[m] for s in row['per_seed']])
             cells.append(f'{values.mean():.4f} +- {(values.max() - values.min()) / 2:.4f}')
         lines.append(f'| {name} | ' + ' | '.join(cells) + ' |')
+    agreement = ', '.join(f'{k} {v:.1%}' for k, v in report['association_agreement'].items())
+    lines += ['', 'Predicted association (SORT on the ground-truth 2D boxes) vs the ground-truth '
+              f'track ids: share of identical (object, previous frame) history entries: '
+              f'{agreement}.']
     lines += ['', 'Per seed (AbsRel): ' + '; '.join(
         f"{name}: " + ', '.join(f"{s['abs_rel']:.4f}" for s in row['per_seed'])
         for name, row in report['variants'].items()), '']
@@ -204,6 +230,7 @@ def main(argv=None) -> dict:
     cfg = variant_config(root, *first, args.noise, args.lr)
     report['reference'] = centroid_reference(cfg, load_samples(cfg.val_dataloader.dataset))
     report['num_val_objects'] = report['reference']['num_objects']
+    report['association_agreement'] = association_agreement(root, args)
     jobs = [(name, seed) for name in args.variants for seed in args.seeds]
     context = multiprocessing.get_context('fork')
     with ProcessPoolExecutor(max_workers=args.workers, mp_context=context) as pool:
