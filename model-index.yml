@@ -3,3 +3,5 @@ Import:
   - configs/IPD3D/metafile.yml
   - configs/GAC3D/metafile.yml
   - configs/MonoVPR/metafile.yml
+  - configs/PRTFusion/metafile.yml
+  - configs/PRTFusion/ablations/metafile.yml
