@@ -14,8 +14,9 @@ info instances also carry ``area`` (visible pixels) and ``visible_rate``; ``img_
 relative to ``data_prefix['img']`` (default ``'images/'``); the basis ``.npz`` also holds
 ``basis_type``, ``explained_variance`` and ``surface_distance``; its ``basis`` rows are the
 models' offsets from their mean (default, so that Eq. 5's softmax spans the models' convex
-hull) or principal directions times their standard deviation (``--basis pca``); :class:`~mono3d_plugins.geometry.MeshRaster`
-also gives each mesh's silhouette pixel count (``coverage``).
+hull) or principal directions times their standard deviation (``--basis pca``);
+:class:`~mono3d_plugins.geometry.MeshRaster` also gives each mesh's silhouette pixel count
+(``coverage``).
 
 Data side (registered on import): :class:`ApolloCar3DDataset` (DATASETS);
 :class:`LoadApolloCar3DAnnotations`, :class:`ResizeWithCam2Img`, :class:`PackMonoVPRInputs`
