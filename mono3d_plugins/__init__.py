@@ -49,6 +49,7 @@ from . import (  # noqa: E402,F401
     evaluation,
     gac3d,  # the paper rooms import the floors they use (geometry, ops) themselves
     geometry,
+    imvoxelgnet,
     ipd3d,
     ops,
     prt,
@@ -57,4 +58,4 @@ from . import (  # noqa: E402,F401
 )
 
 __all__ = ['__version__', 'check_mm_stack', 'compat', 'datasets', 'evaluation',
-           'gac3d', 'geometry', 'ipd3d', 'ops', 'prt', 'registry', 'synthetic']
+           'gac3d', 'geometry', 'imvoxelgnet', 'ipd3d', 'ops', 'prt', 'registry', 'synthetic']

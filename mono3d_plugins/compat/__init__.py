@@ -14,6 +14,8 @@
 - :mod:`.kitti_rotated_iou`: ``KittiMetric`` / ``kitti_eval`` BEV and 3D AP without CUDA
   (upstream's rotated IoU is a numba.cuda kernel) through
   :func:`mono3d_plugins.evaluation.rotate_iou_cpu_eval`.
+- :mod:`.focal_loss_cpu`: mmdet's sigmoid ``FocalLoss`` accepts negative (background)
+  labels on the CPU as mmcv's CUDA kernel does (upstream ``ImVoxelHead`` needs it to train).
 
 Each fix is a no-op where the stack does not need it. :func:`status` lists them with what
 each patches and whether (and why) it is in effect in this process; ``python -m
@@ -21,7 +23,7 @@ mono3d_plugins.compat`` prints that table. docs/compat.md documents them.
 """
 from typing import List, NamedTuple
 
-from . import checkpoint, config_scope, dist, kitti_rotated_iou
+from . import checkpoint, config_scope, dist, focal_loss_cpu, kitti_rotated_iou
 from .checkpoint import (
     TRUSTED_CHECKPOINTS_ENV,
     allow_unsafe_checkpoint_loading,
@@ -33,7 +35,8 @@ from .checkpoint import (
 FIXES = (('config_scope', config_scope, config_scope.install),
          ('checkpoint', checkpoint, checkpoint.apply),
          ('dist', dist, dist.apply),
-         ('kitti_rotated_iou', kitti_rotated_iou, kitti_rotated_iou.apply))
+         ('kitti_rotated_iou', kitti_rotated_iou, kitti_rotated_iou.apply),
+         ('focal_loss_cpu', focal_loss_cpu, focal_loss_cpu.apply))
 
 
 class CompatFix(NamedTuple):
