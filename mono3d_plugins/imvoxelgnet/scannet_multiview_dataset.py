@@ -32,6 +32,11 @@ class ScanNetMultiViewDataset(ScanNetDataset):
         ann_file: Multi-view info file (``mono3d-convert scannet-multiview``).
         data_prefix: Default ``dict(img='')``: the view paths start with ``posed_images/``.
         modality: Default ``dict(use_camera=True, use_lidar=False)``.
+        box_with_yaw: Give the (axis-aligned) GT boxes an explicit yaw of 0
+            (``with_yaw=True``, 7 values). Upstream ``ImVoxelHead`` regresses 7 values and
+            compares them with 7-value targets only for boxes with a yaw; ScanNet's boxes
+            have none (``ScanNetDataset``: ``with_yaw=False``, 6 targets), which its loss
+            cannot take. ``False`` keeps upstream's yaw-free boxes (for yaw-free heads).
         box_type_3d, filter_empty_gt, test_mode, metainfo, pipeline, **kwargs: as upstream
             ``ScanNetDataset``.
 
@@ -50,7 +55,9 @@ class ScanNetMultiViewDataset(ScanNetDataset):
                  box_type_3d: str = 'Depth',
                  filter_empty_gt: bool = True,
                  test_mode: bool = False,
+                 box_with_yaw: bool = True,
                  **kwargs) -> None:
+        self.box_with_yaw = box_with_yaw
         super().__init__(data_root=data_root, ann_file=ann_file, metainfo=metainfo,
                          data_prefix=dict(img='') if data_prefix is None else data_prefix,
                          pipeline=list(pipeline),
@@ -78,3 +85,13 @@ class ScanNetMultiViewDataset(ScanNetDataset):
         info = Det3DDataset.parse_data_info(self, info)
         info['seg_label_mapping'] = self.seg_label_mapping
         return info
+
+    def parse_ann_info(self, info: dict) -> dict:
+        """Upstream ``ScanNetDataset``'s boxes, with an explicit zero yaw if ``box_with_yaw``."""
+        ann_info = super().parse_ann_info(info)
+        boxes = ann_info['gt_bboxes_3d']
+        if self.box_with_yaw and not boxes.with_yaw:
+            # the tensor already holds the bottom centre, sizes and a zero yaw column
+            ann_info['gt_bboxes_3d'] = type(boxes)(boxes.tensor.clone(), box_dim=7,
+                                                   with_yaw=True)
+        return ann_info

@@ -98,3 +98,12 @@ def test_indoor_metric_scores_the_ground_truth_as_perfect(rooms_root):
     perfect = metric.evaluate(len(dataset))
     assert perfect['mAP_0.25'] == pytest.approx(1.0) and perfect['mAP_0.50'] == pytest.approx(1.0)
     assert shifted.evaluate(len(dataset))['mAP_0.50'] == pytest.approx(0.0)
+
+
+def test_boxes_carry_a_zero_yaw_unless_asked_not_to(rooms_root):
+    root, _ = rooms_root
+    yaw = _dataset(root)[0]['data_samples'].gt_instances_3d.bboxes_3d
+    plain = _dataset(root, box_with_yaw=False)[0]['data_samples'].gt_instances_3d.bboxes_3d
+    assert yaw.with_yaw and not plain.with_yaw
+    np.testing.assert_array_equal(yaw.tensor.numpy(), plain.tensor.numpy())
+    assert (yaw.tensor[:, 6] == 0).all()
