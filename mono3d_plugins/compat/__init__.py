@@ -16,6 +16,8 @@
   :func:`mono3d_plugins.evaluation.rotate_iou_cpu_eval`.
 - :mod:`.focal_loss_cpu`: mmdet's sigmoid ``FocalLoss`` accepts negative (background)
   labels on the CPU as mmcv's CUDA kernel does (upstream ``ImVoxelHead`` needs it to train).
+- :mod:`.diff_iou_rotated_cpu`: mmcv's differentiable rotated IoU (mmdet3d's
+  ``RotatedIoU3DLoss``, ``ImVoxelHead``'s box loss) on the CPU.
 
 Each fix is a no-op where the stack does not need it. :func:`status` lists them with what
 each patches and whether (and why) it is in effect in this process; ``python -m
@@ -23,7 +25,14 @@ mono3d_plugins.compat`` prints that table. docs/compat.md documents them.
 """
 from typing import List, NamedTuple
 
-from . import checkpoint, config_scope, dist, focal_loss_cpu, kitti_rotated_iou
+from . import (
+    checkpoint,
+    config_scope,
+    diff_iou_rotated_cpu,
+    dist,
+    focal_loss_cpu,
+    kitti_rotated_iou,
+)
 from .checkpoint import (
     TRUSTED_CHECKPOINTS_ENV,
     allow_unsafe_checkpoint_loading,
@@ -36,7 +45,8 @@ FIXES = (('config_scope', config_scope, config_scope.install),
          ('checkpoint', checkpoint, checkpoint.apply),
          ('dist', dist, dist.apply),
          ('kitti_rotated_iou', kitti_rotated_iou, kitti_rotated_iou.apply),
-         ('focal_loss_cpu', focal_loss_cpu, focal_loss_cpu.apply))
+         ('focal_loss_cpu', focal_loss_cpu, focal_loss_cpu.apply),
+         ('diff_iou_rotated_cpu', diff_iou_rotated_cpu, diff_iou_rotated_cpu.apply))
 
 
 class CompatFix(NamedTuple):

@@ -12,7 +12,7 @@ import mmdet3d
 import numpy as np
 import torch
 from mmdet3d.structures import DepthInstance3DBoxes, Det3DDataSample
-from mmengine.config import Config
+from mmengine.config import Config, ConfigDict
 from mmengine.structures import InstanceData
 
 CONFIGS = Path(mmdet3d.__file__).parent / '.mim' / 'configs' / 'imvoxelnet'
@@ -54,10 +54,10 @@ def kitti_model_cfg(**imvoxelgnet) -> dict:
     return _as_gnet(model, imvoxelgnet)
 
 
-def _as_gnet(model: dict, options: dict) -> dict:
+def _as_gnet(model: dict, options: dict) -> ConfigDict:
     if options:
         model = dict(model, type='ImVoxelGNet', **options)
-    return copy.deepcopy(model)
+    return ConfigDict(copy.deepcopy(model))
 
 
 def depth_camera(fx=120.0, fy=120.0, cx=64.0, cy=48.0, yaw=0.0, position=(0.0, -0.5, 0.0)):
