@@ -134,8 +134,8 @@ def per_view(value, num_views: int, width: int, where: str, key: str) -> Optiona
     """Read a per-sample or per-view metainfo value as ``(V, width)`` (None stays None).
 
     A value of ``width`` numbers (or a scalar / bool for ``width=1``) applies to every view; a
-    sequence of ``V`` such values is one per view (the first ``width`` numbers of each are
-    used, as upstream reads ``scale_factor[:2]``).
+    sequence of ``V`` such values (``V`` scalars for ``width=1``) is one per view (the first
+    ``width`` numbers of each are used, as upstream reads ``scale_factor[:2]``).
 
     Raises:
         CameraInputError: a per-view sequence whose length is not ``num_views``.
@@ -143,6 +143,8 @@ def per_view(value, num_views: int, width: int, where: str, key: str) -> Optiona
     if value is None:
         return None
     arr = np.asarray(value, dtype=np.float64)
+    if width == 1 and arr.ndim == 1 and len(arr) == num_views:  # one flag per view
+        arr = arr[:, None]
     if arr.ndim <= 1:
         arr = np.broadcast_to(arr.reshape(-1)[:width], (num_views, width))
     elif arr.ndim == 2:
