@@ -18,6 +18,7 @@
   labels on the CPU as mmcv's CUDA kernel does (upstream ``ImVoxelHead`` needs it to train).
 - :mod:`.diff_iou_rotated_cpu`: mmcv's differentiable rotated IoU (mmdet3d's
   ``RotatedIoU3DLoss``, ``ImVoxelHead``'s box loss) on the CPU.
+- :mod:`.nms3d_cpu`: mmcv's ``nms3d`` / ``nms3d_normal`` (``ImVoxelHead.predict``) on the CPU.
 
 Each fix is a no-op where the stack does not need it. :func:`status` lists them with what
 each patches and whether (and why) it is in effect in this process; ``python -m
@@ -32,6 +33,7 @@ from . import (
     dist,
     focal_loss_cpu,
     kitti_rotated_iou,
+    nms3d_cpu,
 )
 from .checkpoint import (
     TRUSTED_CHECKPOINTS_ENV,
@@ -46,7 +48,8 @@ FIXES = (('config_scope', config_scope, config_scope.install),
          ('dist', dist, dist.apply),
          ('kitti_rotated_iou', kitti_rotated_iou, kitti_rotated_iou.apply),
          ('focal_loss_cpu', focal_loss_cpu, focal_loss_cpu.apply),
-         ('diff_iou_rotated_cpu', diff_iou_rotated_cpu, diff_iou_rotated_cpu.apply))
+         ('diff_iou_rotated_cpu', diff_iou_rotated_cpu, diff_iou_rotated_cpu.apply),
+         ('nms3d_cpu', nms3d_cpu, nms3d_cpu.apply))
 
 
 class CompatFix(NamedTuple):

@@ -207,16 +207,18 @@ class ImVoxelGNet(ImVoxelNet):
              **kwargs) -> Union[dict, list]:
         """Upstream's losses, plus ``loss_occupancy`` when the GIP neck is supervised."""
         volume, seen, logits = self.extract_volume(batch_inputs_dict, batch_data_samples)
-        x = self.neck_3d(volume)
-        if self.coord_type == 'DEPTH':  # ImVoxelHead takes the seen mask (as upstream)
-            x += (seen, )
-        losses = self.bbox_head.loss(x, batch_data_samples, **kwargs)
+        occupancy_loss = {}
         if logits is not None and self.gip_neck.loss_occupancy is not None:
             points = self.voxel_centres(volume.device)
             occupied = torch.stack([
                 self.to_grid(occupied_voxels(points, sample.gt_instances_3d.bboxes_3d))
                 for sample in batch_data_samples])
-            losses.update(self.gip_neck.loss(logits, occupied, seen[:, 0] > 0))
+            occupancy_loss = self.gip_neck.loss(logits, occupied, seen[:, 0] > 0)
+        x = self.neck_3d(volume)
+        if self.coord_type == 'DEPTH':  # ImVoxelHead takes the seen mask (as upstream)
+            x += (seen, )
+        losses = self.bbox_head.loss(x, batch_data_samples, **kwargs)
+        losses.update(occupancy_loss)
         return losses
 
 

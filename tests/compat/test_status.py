@@ -13,7 +13,7 @@ from mono3d_plugins import compat
 from mono3d_plugins.compat import config_scope, dist, kitti_rotated_iou
 
 NAMES = ['config_scope', 'checkpoint', 'dist', 'kitti_rotated_iou', 'focal_loss_cpu',
-         'diff_iou_rotated_cpu']
+         'diff_iou_rotated_cpu', 'nms3d_cpu']
 
 
 def test_status_lists_every_fix_with_what_it_patches():

@@ -11,7 +11,7 @@ from pathlib import Path
 import mmdet3d
 import numpy as np
 import torch
-from mmdet3d.structures import DepthInstance3DBoxes, Det3DDataSample
+from mmdet3d.structures import DepthInstance3DBoxes, Det3DDataSample, LiDARInstance3DBoxes
 from mmengine.config import Config, ConfigDict
 from mmengine.structures import InstanceData
 
@@ -45,12 +45,13 @@ def indoor_model_cfg(**imvoxelgnet) -> dict:
 
 def kitti_model_cfg(**imvoxelgnet) -> dict:
     """Upstream's KITTI ImVoxelNet model (OutdoorImVoxelNeck + Anchor3DHead), shrunk to a
-    27 x 31 x 3 grid over the same range (the head's anchors follow the neck's map)."""
+    24 x 28 x 9 grid over the same range (the neck halves z twice and needs 3 left; the
+    head's anchors follow the neck's map)."""
     model = Config.fromfile(KITTI_CONFIG).model.to_dict()
     _tiny_backbone(model)
     model['neck_3d'].update(in_channels=FPN_CHANNELS, out_channels=32)
     model['bbox_head'].update(in_channels=32, feat_channels=32)
-    model['n_voxels'] = [27, 31, 3]
+    model['n_voxels'] = [24, 28, 9]
     return _as_gnet(model, imvoxelgnet)
 
 
@@ -89,6 +90,33 @@ def indoor_sample(projections, img_shape=(96, 128), boxes=None, labels=None, **m
     gt = InstanceData()
     gt.bboxes_3d = DepthInstance3DBoxes(torch.tensor(boxes, dtype=torch.float32))
     gt.labels_3d = torch.tensor(labels, dtype=torch.long)
+    sample.gt_instances_3d = gt
+    return sample
+
+
+def lidar_camera(fx=100.0, fy=100.0, cx=160.0, cy=48.0, height=1.6):
+    """``lidar2img`` (4x4) of a camera ``height`` m above the LiDAR origin looking along the
+    LiDAR ``+x``: LiDAR (x forward, y left, z up) -> camera (x right, y down, z forward)."""
+    extr = np.eye(4)
+    extr[:3, :3] = [[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]]
+    extr[:3, 3] = extr[:3, :3] @ np.array([0.0, 0.0, -height])
+    intr = np.eye(4)
+    intr[:3, :3] = [[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]
+    return intr @ extr
+
+
+def kitti_sample(projections, img_shape=(96, 320), boxes=None, **meta):
+    """A ``Det3DDataSample`` with ``lidar2img`` and LiDAR-frame ground truth (default: one
+    car 12 m ahead, label 0)."""
+    sample = Det3DDataSample()
+    boxes = boxes if boxes is not None else [[12.0, 1.0, -1.6, 3.9, 1.6, 1.56, 0.3]]
+    info = dict(lidar2img=projections, img_shape=img_shape, ori_shape=img_shape,
+                pad_shape=img_shape, box_type_3d=LiDARInstance3DBoxes, sample_idx=0)
+    info.update(meta)
+    sample.set_metainfo(info)
+    gt = InstanceData()
+    gt.bboxes_3d = LiDARInstance3DBoxes(torch.tensor(boxes, dtype=torch.float32))
+    gt.labels_3d = torch.zeros(len(boxes), dtype=torch.long)
     sample.gt_instances_3d = gt
     return sample
 
