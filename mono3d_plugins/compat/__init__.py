@@ -18,8 +18,7 @@
   labels on the CPU as mmcv's CUDA kernel does (upstream ``ImVoxelHead`` needs it to train).
 - :mod:`.diff_iou_rotated_cpu`: mmcv's differentiable rotated IoU (mmdet3d's
   ``RotatedIoU3DLoss``, ``ImVoxelHead``'s box loss) on the CPU.
-- :mod:`.nms3d_cpu`: mmcv's ``nms3d`` / ``nms3d_normal`` (``ImVoxelHead``'s per-class
-  suppression at test time) on the CPU.
+- :mod:`.nms3d_cpu`: mmcv's ``nms3d`` / ``nms3d_normal`` (``ImVoxelHead.predict``) on the CPU.
 
 Each fix is a no-op where the stack does not need it. :func:`status` lists them with what
 each patches and whether (and why) it is in effect in this process; ``python -m

@@ -1,91 +1,85 @@
-"""CPU path of mmcv's ``nms3d`` / ``nms3d_normal`` (BEV NMS of ``(N, 7)`` 3D boxes).
+"""CPU path of mmcv's 3D (BEV) NMS, ``nms3d`` and ``nms3d_normal``.
 
 Why
-    mmdet3d's ``ImVoxelHead`` (ImVoxelNet, indoor; also ``FCAF3DHead``) suppresses its
-    per-class predictions with ``mmcv.ops.nms3d`` (boxes with a yaw) or ``nms3d_normal``
-    (yaw-free). Both call compiled kernels that exist only for CUDA
+    Upstream ``ImVoxelHead.predict`` (every ImVoxelNet indoor config) suppresses boxes with
+    ``mmcv.ops.nms3d`` (rotated BEV IoU) or ``nms3d_normal`` (yaw ignored). Both call compiled
+    kernels, ``iou3d_nms3d_forward`` / ``iou3d_nms3d_normal_forward``, that exist only for CUDA
     (``RuntimeError: iou3d_nms3d_forward_impl: implementation for device cpu not found``):
-    upstream ImVoxelNet cannot predict (test) on a CPU once any score passes ``score_thr``.
+    upstream ImVoxelNet cannot predict (test) on a CPU.
 
 What
-    :func:`apply` wraps both functions, in ``mmcv.ops.iou3d`` and where the heads bound them
-    at import (``mmdet3d.models.dense_heads.imvoxel_head`` / ``fcaf3d_head``): CUDA tensors
-    go to the original; CPU tensors to :func:`nms3d_cpu`, the kernels' contract: greedy NMS
-    in descending score order over the bird's-eye-view IoU of the boxes
-    ``[x, y, dx, dy, yaw]`` (``nms3d_normal`` with the yaw set to 0), a box suppressed when
-    its IoU with a kept, higher-scoring box exceeds ``iou_threshold``; the kept indices in
-    descending score order. The IoU is mmcv's ``nms_rotated`` (which has a CPU kernel) in
-    its default angle convention (``clockwise=True``), under which its rotated rectangles are
-    exactly the footprints of mmdet3d's ``corners`` (``tests/compat/test_nms3d_cpu.py``
-    checks the kept indices against a greedy NMS over shapely polygons of those corners).
+    :func:`apply` wraps the two kernels in mmcv's compiled module ``mmcv._ext`` (which
+    ``mmcv.ops.iou3d`` and every ``from mmcv.ops import nms3d`` reach through at call time):
+    CUDA tensors go to the original; CPU boxes (already in descending score order, as
+    ``nms3d`` passes them) run greedy NMS in :func:`greedy_bev_nms`: the BEV IoU of
+    ``(x, y, dx, dy, heading)`` from mmcv's ``box_iou_rotated`` (CPU kernel; heading 0 for
+    ``nms3d_normal``), a box suppressed when its IoU with a kept box exceeds the threshold (the
+    kernels' rule), and the kept indices and their count written into ``keep`` / ``num_out``
+    as the kernels do.
 
 When
-    Always (idempotent): CUDA inputs are untouched.
+    Always (idempotent): CUDA tensors are untouched.
 """
 import functools
-import importlib
 
 import torch
 from torch import Tensor
 
-__all__ = ['PATCHES', 'apply', 'nms3d_cpu', 'state']
+__all__ = ['PATCHES', 'apply', 'greedy_bev_nms', 'state']
 
-PATCHES = ('mmcv.ops.nms3d / nms3d_normal (and the names bound in mmdet3d '
-           'imvoxel_head / fcaf3d_head) on the CPU')
-_PATCHED = '_mono3d_nms3d_cpu'
-_MODULES = ('mmcv.ops', 'mmcv.ops.iou3d', 'mmdet3d.models.dense_heads.imvoxel_head',
-            'mmdet3d.models.dense_heads.fcaf3d_head')
+KERNELS = ('iou3d_nms3d_forward', 'iou3d_nms3d_normal_forward')
+PATCHES = 'mmcv._ext.iou3d_nms3d_forward, mmcv._ext.iou3d_nms3d_normal_forward (CPU tensors)'
+_PATCHED = '_mono3d_cpu_nms'
 
 
-def nms3d_cpu(boxes: Tensor, scores: Tensor, iou_threshold: float,
-              normal: bool = False) -> Tensor:
-    """Indices kept by BEV NMS of ``(N, 7)`` boxes ``[x, y, z, dx, dy, dz, yaw]`` (module
-    docstring); ``normal=True`` ignores the yaw (``nms3d_normal``)."""
-    from mmcv.ops import nms_rotated
+def greedy_bev_nms(boxes: Tensor, threshold: float, rotated: bool = True) -> Tensor:
+    """Indices kept by greedy NMS of ``(N, 7)`` boxes sorted by descending score."""
+    from mmcv.ops import box_iou_rotated
 
-    if boxes.ndim != 2 or boxes.shape[1] != 7:
-        raise ValueError(f'nms3d: boxes must be (N, 7), got {tuple(boxes.shape)}')
-    if boxes.shape[0] == 0:
-        return boxes.new_zeros(0, dtype=torch.long)
-    bev = boxes[:, [0, 1, 3, 4, 6]].clone()
-    if normal:
+    bev = boxes[:, [0, 1, 3, 4, 6]].float()
+    if not rotated:
         bev[:, 4] = 0
-    _, keep = nms_rotated(bev, scores.to(bev.dtype), float(iou_threshold))
-    return keep.long()
+    iou = box_iou_rotated(bev, bev)
+    suppressed = torch.zeros(len(boxes), dtype=torch.bool)
+    keep = []
+    for i in range(len(boxes)):
+        if suppressed[i]:
+            continue
+        keep.append(i)
+        suppressed |= iou[i] > threshold
+    return torch.tensor(keep, dtype=torch.long)
 
 
-def _wrap(original, normal: bool):
+def _cpu_kernel(original, rotated: bool):
     @functools.wraps(original)
-    def nms(boxes: Tensor, scores: Tensor, iou_threshold: float) -> Tensor:
+    def kernel(boxes, keep, num_out, nms_overlap_thresh):
         if boxes.is_cuda:
-            return original(boxes, scores, iou_threshold)
-        return nms3d_cpu(boxes, scores, iou_threshold, normal=normal)
+            return original(boxes, keep, num_out, nms_overlap_thresh=nms_overlap_thresh)
+        kept = greedy_bev_nms(boxes, nms_overlap_thresh, rotated)
+        keep[:len(kept)] = kept
+        num_out.fill_(len(kept))
+        return None
 
-    setattr(nms, _PATCHED, True)
-    return nms
+    setattr(kernel, _PATCHED, True)
+    return kernel
 
 
 def apply() -> bool:
-    """Install the wrappers (module docstring). Idempotent; returns True."""
-    from mmcv.ops import iou3d
+    """Install the CPU branches (module docstring). Idempotent."""
+    import mmcv._ext as ext
 
-    if getattr(iou3d.nms3d, _PATCHED, False):
-        return True
-    wrapped = {'nms3d': _wrap(iou3d.nms3d, normal=False),
-               'nms3d_normal': _wrap(iou3d.nms3d_normal, normal=True)}
-    for name in _MODULES:
-        module = importlib.import_module(name)
-        for attr, function in wrapped.items():
-            if hasattr(module, attr):
-                setattr(module, attr, function)
+    for name in KERNELS:
+        original = getattr(ext, name)
+        if not getattr(original, _PATCHED, False):
+            setattr(ext, name, _cpu_kernel(original, rotated=name == KERNELS[0]))
     return True
 
 
 def state():
     """``(active, reason)``."""
-    from mmcv.ops import iou3d
+    import mmcv._ext as ext
 
-    if getattr(iou3d.nms3d, _PATCHED, False):
-        return True, ('CPU boxes are suppressed with nms_rotated on their BEV boxes (the '
-                      'compiled 3D NMS is CUDA-only); CUDA boxes use the original')
+    if all(getattr(getattr(ext, name), _PATCHED, False) for name in KERNELS):
+        return True, ('CPU boxes run greedy BEV NMS with mmcv box_iou_rotated (the compiled '
+                      'kernels are CUDA-only); CUDA tensors use the originals')
     return False, 'not installed'
