@@ -16,7 +16,9 @@ or from a shell: ``mono3d-synth --out data/synth --frames 200 --cameras kitti``.
 
 Modules: :mod:`.cameras` (``CameraSpec``, presets, frames), :mod:`.scene`
 (taxonomies, scene sampling), :mod:`.render` (rasteriser, per-camera
-annotations), :mod:`.writer` (files and info layout, ``dataset_cfg``).
+annotations), :mod:`.writer` (files and info layout, ``dataset_cfg``);
+:mod:`.rooms` (multi-view indoor rooms of the 18 ScanNet classes in ScanNet's
+``posed_images`` layout, ``mono3d-synth-rooms``; imported on its own).
 Importing this package needs numpy and OpenCV only, not mmdet3d.
 """
 from .cameras import LIDAR_HEIGHT, PRESETS, CameraSpec, get_camera
