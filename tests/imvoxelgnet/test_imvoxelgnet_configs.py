@@ -142,3 +142,18 @@ def test_metafile_lists_every_config_and_is_imported():
         assert 'configs/ImVoxelGNet/metafile.yml' in yaml.safe_load(index.read_text())['Import']
     link = ROOT / 'mono3d_plugins' / '.mim' / 'configs' / 'ImVoxelGNet'
     assert link.is_symlink() and link.resolve() == CONFIG_DIR.resolve()
+
+
+def test_scannet_config_datasets_build_on_multiview_infos(rooms_root):
+    """The paper config's pipelines on multi-view infos (the synthetic rooms stand in for
+    ScanNet): 15 random views for training (with the origin shift), 50 evenly spaced for
+    testing, each view at 640 x 480."""
+    root, _ = rooms_root
+    cfg = load(MAIN)
+    splits = ((cfg.train_dataloader.dataset, 'train', 15), (cfg.test_dataloader.dataset, 'val', 50))
+    for loader, split, views in splits:
+        dataset = DATASETS.build(dict(loader, data_root=str(root),
+                                      ann_file=f'multiview_infos_{split}.pkl'))
+        sample = dataset[0]
+        assert sample['inputs']['img'].shape == (views, 3, 480, 640)
+        assert len(sample['data_samples'].metainfo['depth2img']) == views
