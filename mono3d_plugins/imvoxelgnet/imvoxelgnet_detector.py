@@ -175,8 +175,6 @@ class ImVoxelGNet(ImVoxelNet):
         imgs = batch_inputs_dict['imgs']
         flat, num_views = self.split_views(imgs)
         feats = self.neck(self.backbone(flat))[0]
-        if self.feature_expansion is not None:
-            feats = self.feature_expansion(feats)
         feats = feats.reshape(imgs.shape[0], num_views, *feats.shape[1:])
         points = self.voxel_centres(imgs.device)
         volumes, seen = [], []
@@ -188,7 +186,9 @@ class ImVoxelGNet(ImVoxelNet):
             volume, count = backproject_views(
                 sample_feats, sample_points, pad_shape=imgs.shape[-2:], mode=self.sampling,
                 mask_behind_camera=self.mask_behind_camera,
-                max_chunk_numel=self.max_chunk_numel, **geometry)
+                max_chunk_numel=self.max_chunk_numel,
+                transform=self.feature_expansion,  # per view, chunk by chunk (None: none)
+                **geometry)
             volumes.append(self.to_grid(volume))
             seen.append(self.to_grid(count > 0)[None])
         volume = torch.stack(volumes)

@@ -34,9 +34,11 @@ always masked.
 (``views x C x P``, default ``2**25``, 128 MiB in float32) and accumulated into the running
 sum ``(C, P)`` and count ``(P,)``, so 50 views of a 256-channel 40x40x16 volume
 (``6.6e6`` values per view) never hold more than a few views' samples at once; autograd keeps
-only the grids and masks of each chunk.
+only the grids and masks of each chunk. A per-view ``transform`` of the feature maps (the
+feature expansion) runs chunk by chunk inside the same loop, so at inference 50 expanded
+maps never coexist either.
 """
-from typing import Optional, Sequence, Tuple
+from typing import Callable, Optional, Sequence, Tuple
 
 import numpy as np
 import torch
@@ -202,7 +204,9 @@ def backproject_views(features: Tensor, points: Tensor, projections: Tensor,
                       scale_factors: Optional[Tensor] = None,
                       crop_offsets: Optional[Tensor] = None, flips: Optional[Tensor] = None,
                       mode: str = 'nearest', mask_behind_camera: bool = True,
-                      max_chunk_numel: int = 2**25) -> Tuple[Tensor, Tensor]:
+                      max_chunk_numel: int = 2**25,
+                      transform: Optional[Callable[[Tensor], Tensor]] = None
+                      ) -> Tuple[Tensor, Tensor]:
     """Mean of the views' features at the voxel centres, over the views that see each voxel.
 
     Args:
@@ -214,6 +218,9 @@ def backproject_views(features: Tensor, points: Tensor, projections: Tensor,
         mask_behind_camera: mask ``d <= 0`` (the frustum mask; upstream's single view path
             does not).
         max_chunk_numel: the most sampled values (views x C x P) held at once.
+        transform: a per-view map ``(v, C, h, w) -> (v, C, h, w)`` applied to each chunk's
+            feature maps just before they are sampled (ImVoxelGNet's feature expansion), so
+            only one chunk of transformed maps exists at a time (without autograd).
 
     Returns:
         tuple: the volume ``(C, P)`` (module docstring: ``V(X)``) and the number of views that
@@ -238,7 +245,10 @@ def backproject_views(features: Tensor, points: Tensor, projections: Tensor,
     total, count = None, None
     for start in range(0, num_views, per_chunk):
         grid = grids[start:start + per_chunk, None]  # (v, 1, P, 2)
-        sampled = F.grid_sample(features[start:start + per_chunk], grid, mode=mode,
+        chunk = features[start:start + per_chunk]
+        if transform is not None:
+            chunk = transform(chunk)
+        sampled = F.grid_sample(chunk, grid, mode=mode,
                                 padding_mode='zeros', align_corners=True)[:, :, 0]
         touched = F.grid_sample(ones.expand(len(grid), -1, -1, -1), grid, mode=mode,
                                 padding_mode='zeros', align_corners=True)[:, 0, 0] > 0

@@ -221,3 +221,23 @@ def test_per_view_values():
     np.testing.assert_array_equal(per_view([True, False], 2, 1, 's', 'flip'), [[1.0], [0.0]])
     with pytest.raises(CameraInputError, match='scale_factor has 2 entries for 3 views'):
         per_view([(1, 1), (2, 2)], 3, 2, 's', 'scale_factor')
+
+
+def test_a_per_view_transform_runs_inside_the_chunks():
+    """transform=f per chunk = f applied to all maps first (the detector's expansion)."""
+    features = torch.randn(6, 4, *FEAT)
+    projections = torch.tensor(np.stack([depth_camera(**CAMERA, yaw=y)
+                                         for y in np.linspace(-0.5, 0.5, 6)]),
+                               dtype=torch.float32)
+    points = tiny_volume()
+    calls = []
+
+    def smooth(chunk):
+        calls.append(len(chunk))
+        return torch.nn.functional.avg_pool2d(chunk, 3, stride=1, padding=1)
+
+    inside, count = backproject_views(features, points, projections, PAD, transform=smooth,
+                                      max_chunk_numel=2 * 4 * len(points))
+    first, first_count = backproject_views(smooth(features), points, projections, PAD)
+    assert calls == [2, 2, 2, 6] and torch.equal(count, first_count)
+    torch.testing.assert_close(inside, first, rtol=1e-6, atol=1e-6)
