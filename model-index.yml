@@ -5,3 +5,4 @@ Import:
   - configs/MonoVPR/metafile.yml
   - configs/PRTFusion/metafile.yml
   - configs/PRTFusion/ablations/metafile.yml
+  - configs/ImVoxelGNet/metafile.yml

@@ -49,6 +49,7 @@ from . import (  # noqa: E402,F401
     evaluation,
     gac3d,  # the paper rooms import the floors they use (geometry, ops) themselves
     geometry,
+    imvoxelgnet,
     ipd3d,
     monovpr,
     ops,
@@ -58,4 +59,5 @@ from . import (  # noqa: E402,F401
 )
 
 __all__ = ['__version__', 'check_mm_stack', 'compat', 'datasets', 'evaluation',
-           'gac3d', 'geometry', 'ipd3d', 'monovpr', 'ops', 'prt', 'registry', 'synthetic']
+           'gac3d', 'geometry', 'imvoxelgnet', 'ipd3d', 'monovpr', 'ops', 'prt', 'registry',
+           'synthetic']

@@ -4,15 +4,19 @@ Subcommands::
 
     mono3d-convert apollocar3d --root data/apollocar3d --out data/apollocar3d/infos
     mono3d-convert apollocar3d-shape-basis --root data/apollocar3d --out shape_basis.npz
+    mono3d-convert scannet-multiview --data-root data/scannet --infos ... --out ...
 
 ``apollocar3d`` writes ``apollocar3d_infos_{train,val}.pkl`` with boxes and masks rendered
 from the posed CAD models (:mod:`mono3d_plugins.monovpr.apollocar3d_convert`);
-``apollocar3d-shape-basis`` re-meshes every CAD model onto one template and writes the PCA
-shape basis (:mod:`mono3d_plugins.monovpr.shape_basis`).
+``apollocar3d-shape-basis`` re-meshes every CAD model onto one template and writes the
+shape basis (:mod:`mono3d_plugins.monovpr.shape_basis`); ``scannet-multiview`` attaches the
+posed views to mmdet3d's ScanNet infos (:mod:`mono3d_plugins.cli.convert_scannet_multiview`).
 """
 import argparse
 import sys
 from typing import List, Optional
+
+from . import convert_scannet_multiview
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     basis.add_argument('--components', type=int, default=None,
                        help="number of PCA directions K with --basis pca (default: models - 1)")
     basis.add_argument('--no-progress', action='store_true', help='hide the progress bar')
+    convert_scannet_multiview.add_parser(sub)
     return parser
 
 
@@ -59,6 +64,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if args.command == 'scannet-multiview':
+            return args.func(args)
         if args.command == 'apollocar3d':
             out = convert_apollocar3d(args.root, args.out,
                                       splits={'train': args.train_split, 'val': args.val_split},
@@ -77,7 +84,7 @@ def main(argv: Optional[List[str]] = None) -> int:
             print(f'{args.out}: {len(res["car_ids"])} models, {res["template"].shape[0]} '
                   f'vertices, {res["faces"].shape[0]} faces, K = {len(res["basis"])}, '
                   f'max surface distance {res["surface_distance"].max():.2e} m')
-    except (ApolloCar3DFormatError, ValueError, FileNotFoundError) as exc:
+    except (ApolloCar3DFormatError, ValueError, OSError) as exc:
         parser.error(str(exc))
     return 0
 

@@ -20,8 +20,9 @@ annotations), :mod:`.writer` (files and info layout, ``dataset_cfg``),
 :mod:`.ego_sequences` (moving ego and moving objects with track ids, poses and rendered depth,
 in a KITTI-tracking-like layout: ``generate_sequences``).
 Importing this package needs numpy and OpenCV only, not mmdet3d. :mod:`.mesh_world` (car
-meshes of one topology in ApolloCar3D's raw layout, ``mono3d-synth-mesh``) is imported on
-its own: it needs torch and trimesh.
+meshes of one topology in ApolloCar3D's raw layout, ``mono3d-synth-mesh``; needs torch and
+trimesh) and :mod:`.rooms` (multi-view indoor rooms of the 18 ScanNet classes in ScanNet's
+``posed_images`` layout, ``mono3d-synth-rooms``) are imported on their own.
 """
 from .cameras import LIDAR_HEIGHT, PRESETS, CameraSpec, get_camera
 from .render import ObjectView, RenderResult, render
