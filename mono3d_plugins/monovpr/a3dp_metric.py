@@ -46,6 +46,7 @@ from typing import Dict, List, Optional, Sequence, Union
 
 import numpy as np
 import torch
+from mmdet.structures.bbox import BaseBoxes, get_box_tensor
 from mmdet3d.registry import METRICS
 from mmengine import load
 from mmengine.evaluator import BaseMetric
@@ -96,7 +97,8 @@ def _mask_areas(masks) -> np.ndarray:
 
 
 def _box_areas(boxes) -> np.ndarray:
-    b = _numpy(boxes).reshape(-1, 4)
+    """Areas of ``(N, 4)`` xyxy boxes: tensors, arrays, lists or mmdet's box structures."""
+    b = _numpy(get_box_tensor(boxes) if isinstance(boxes, BaseBoxes) else boxes).reshape(-1, 4)
     return np.clip(b[:, 2] - b[:, 0], 0, None) * np.clip(b[:, 3] - b[:, 1], 0, None)
 
 
