@@ -9,7 +9,9 @@ for ``c_k`` when all three hold against its ground truth:
 
 - shape similarity ``>= s_k``, ``s = 0.50, 0.55, .., 0.95``;
 - translation distance ``<= t_k``: Abs ``||t_dt - t_gt||_2``, ``t = 2.8, 2.5, .., 0.1`` m;
-  Rel (``relative=True``) ``||t_dt - t_gt|| / ||t_gt||_2``, ``t = 0.10, 0.09, .., 0.01``;
+  Rel (``relative=True``) ``|t_dt - t_gt| / ||t_gt||_2``, ``t = 0.10, 0.09, .., 0.01``,
+  with the numerator's norm L1 (``relative_norm='l1'``, the reference implementations'
+  choice as ``REFERENCE_NOTES.md`` records it) or L2 (an option);
 - rotation distance ``<= r_k`` degrees, ``r = 2 acos |q_dt . q_gt|`` of the unit quaternions
   of the Euler angles (:func:`mono3d_plugins.geometry.rotations.rotation_distance_deg`):
   the paper's ``30, 27, .., 3`` or the official dataset-api's ``50, 45, .., 5``.
