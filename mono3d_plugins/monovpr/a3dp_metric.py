@@ -155,13 +155,14 @@ class A3DPMetric(BaseMetric):
             if shape_basis_file is None:
                 raise ValueError("A3DPMetric: mode='paper' needs shape_basis_file (the .npz "
                                  'with faces, model_vertices and car_ids)')
-            basis = np.load(shape_basis_file)
-            for key in ('faces', 'model_vertices', 'car_ids'):
-                if key not in basis:
-                    raise KeyError(f'A3DPMetric: {shape_basis_file} has no {key!r}')
-            self.model_vertices = np.asarray(basis['model_vertices'], dtype=np.float64)
-            self.model_row = {int(c): i for i, c in enumerate(basis['car_ids'])}
-            self.views = SilhouetteViews(basis['faces'], num_views, view_size, seed=view_seed)
+            with np.load(shape_basis_file) as basis:
+                missing = [k for k in ('faces', 'model_vertices', 'car_ids') if k not in basis]
+                if missing:
+                    raise KeyError(f'A3DPMetric: {shape_basis_file} has no {missing}')
+                self.model_vertices = np.asarray(basis['model_vertices'], dtype=np.float64)
+                self.model_row = {int(c): i for i, c in enumerate(basis['car_ids'])}
+                faces = basis['faces']
+            self.views = SilhouetteViews(faces, num_views, view_size, seed=view_seed)
             self._gt_renders: Dict[int, np.ndarray] = {}
         self.ann_file = ann_file
         self._infos: Optional[Dict[str, dict]] = None

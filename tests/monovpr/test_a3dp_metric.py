@@ -156,7 +156,10 @@ def test_ground_truth_from_the_infos_file(basis_file, tmp_path):
     assert 'Abs_AP_l' not in out
 
 
-def test_bad_input_is_named(basis_file):
+def test_bad_input_is_named(basis_file, tmp_path):
+    np.savez(tmp_path / 'no_ids.npz', faces=BOX_FACES, model_vertices=np.zeros((1, 8, 3)))
+    with pytest.raises(KeyError, match=r"no_ids.npz has no \['car_ids'\]"):
+        A3DPMetric(shape_basis_file=str(tmp_path / 'no_ids.npz'))
     with pytest.raises(ValueError, match='sim_mat_file'):
         A3DPMetric(mode='official')
     with pytest.raises(ValueError, match='shape_basis_file'):
