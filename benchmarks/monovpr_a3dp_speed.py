@@ -63,7 +63,7 @@ def main():
     rows = []
     for subdivisions in SUBDIVISIONS:
         template, faces = car_template(subdivisions)
-        other = template + 0.5 * deformation_basis(template).sum(0)
+        other = template + 0.5 * deformation_basis(template, faces).sum(0)
         for size in IMAGE_SIZES:
             views = SilhouetteViews(faces, NUM_VIEWS, size)
             render_s = median_time(partial(views.render, template), args.repeats)
