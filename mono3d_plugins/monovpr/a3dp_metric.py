@@ -46,6 +46,7 @@ from typing import Dict, List, Optional, Sequence, Union
 
 import numpy as np
 import torch
+from mmdet.structures.bbox import BaseBoxes, get_box_tensor
 from mmdet3d.registry import METRICS
 from mmengine import load
 from mmengine.evaluator import BaseMetric
@@ -96,7 +97,8 @@ def _mask_areas(masks) -> np.ndarray:
 
 
 def _box_areas(boxes) -> np.ndarray:
-    b = _numpy(boxes).reshape(-1, 4)
+    """Areas of ``(N, 4)`` xyxy boxes: tensors, arrays, lists or mmdet's box structures."""
+    b = _numpy(get_box_tensor(boxes) if isinstance(boxes, BaseBoxes) else boxes).reshape(-1, 4)
     return np.clip(b[:, 2] - b[:, 0], 0, None) * np.clip(b[:, 3] - b[:, 1], 0, None)
 
 
@@ -153,13 +155,14 @@ class A3DPMetric(BaseMetric):
             if shape_basis_file is None:
                 raise ValueError("A3DPMetric: mode='paper' needs shape_basis_file (the .npz "
                                  'with faces, model_vertices and car_ids)')
-            basis = np.load(shape_basis_file)
-            for key in ('faces', 'model_vertices', 'car_ids'):
-                if key not in basis:
-                    raise KeyError(f'A3DPMetric: {shape_basis_file} has no {key!r}')
-            self.model_vertices = np.asarray(basis['model_vertices'], dtype=np.float64)
-            self.model_row = {int(c): i for i, c in enumerate(basis['car_ids'])}
-            self.views = SilhouetteViews(basis['faces'], num_views, view_size, seed=view_seed)
+            with np.load(shape_basis_file) as basis:
+                missing = [k for k in ('faces', 'model_vertices', 'car_ids') if k not in basis]
+                if missing:
+                    raise KeyError(f'A3DPMetric: {shape_basis_file} has no {missing}')
+                self.model_vertices = np.asarray(basis['model_vertices'], dtype=np.float64)
+                self.model_row = {int(c): i for i, c in enumerate(basis['car_ids'])}
+                faces = basis['faces']
+            self.views = SilhouetteViews(faces, num_views, view_size, seed=view_seed)
             self._gt_renders: Dict[int, np.ndarray] = {}
         self.ann_file = ann_file
         self._infos: Optional[Dict[str, dict]] = None
