@@ -1,6 +1,7 @@
 """The PRTFusion configs: the paper's settings parse, build and are listed; the refiner config
 runs as a tools/test.py evaluation pass over stored predictions."""
 import pickle
+import re
 from pathlib import Path
 
 import pytest
@@ -92,5 +93,12 @@ def test_refiner_runs_in_tools_test(tmp_path):
     env = {'MONO3D_PRT_SYNTH_ROOT': str(world),
            'MONO3D_PRT_PREDICTIONS': str(tmp_path / 'preds.pkl')}
     metrics = run_test(config, checkpoint, tmp_path / 'work', env=env)
-    assert metrics['MOT/IDSW'] == 0 and metrics['MOT/CLR_FP'] == 0
+    line = [t for t in next((tmp_path / 'work').glob('*/*.log')).read_text().splitlines()
+            if 'Epoch(test)' in t][-1]
+    counts = {k: int(v) for k, v in re.findall(r'MOT/(IDSW|CLR_FP|CLR_TP|num_gt_dets): (\d+)',
+                                                line)}
+    # exact boxes: one track per object, no switch, no false positive; the first frames
+    # of a track are shown (min_hits 3 from the sequence start), MOTP near 1 (Kalman-smoothed)
+    assert counts['IDSW'] == 0 and counts['CLR_FP'] == 0
+    assert counts['CLR_TP'] > 0.8 * counts['num_gt_dets']
     assert metrics['MOT/MOTA'] > 0.8 and metrics['MOT/MOTP'] > 0.99

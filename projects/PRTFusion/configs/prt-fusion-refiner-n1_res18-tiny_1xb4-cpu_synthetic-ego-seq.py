@@ -19,7 +19,7 @@ model = dict(
     tracker=dict(type='Sort2DTracker', max_age=1, min_hits=0, iou_threshold=0.3),
     data_preprocessor=_base_.model.data_preprocessor)
 test_evaluator = dict(
-    type='MOTMetric', similarity='iou_3d', threshold=0.25,
+    _delete_=True, type='MOTMetric', similarity='iou_3d', threshold=0.25,
     tracker=dict(type='KalmanBox3DTracker', cost='iou_3d', threshold=0.01, max_age=2,
                  min_hits=3))
 custom_hooks = [dict(type='PRTFusionSequenceHook')]
