@@ -26,19 +26,13 @@ from mmengine.evaluator import BaseMetric
 
 from ..geometry import compose_poses, invert_pose
 from .box3d_tracker import box3d_center_distance, box3d_iou_camera
+from .depth_metric import _numpy
 from .mot_metrics import mot_metrics_sequences
 from .sort_tracker import iou_2d
 
 __all__ = ['MOTMetric']
 
 SIMILARITIES = ('iou_2d', 'iou_3d', 'center_distance')
-
-
-def _numpy(value) -> np.ndarray:
-    tensor = getattr(value, 'tensor', value)
-    if hasattr(tensor, 'detach'):
-        tensor = tensor.detach().cpu().numpy()
-    return np.asarray(tensor, dtype=np.float64)
 
 
 @METRICS.register_module()

@@ -50,6 +50,7 @@ from mmengine.structures import InstanceData
 from torch import Tensor
 
 from ..geometry import pixels_to_points, points_to_pixels, to_4x4
+from .depth_metric import _numpy
 
 __all__ = ['PRTFusion', 'PRTFusionSequenceHook', 'boxes_to_image_boxes', 'move_to_depth',
            'sequence_frames_of', 'tracklets_of_detections']
@@ -152,13 +153,6 @@ def _path_key(path: str, parts: int) -> Tuple[str, ...]:
     return tuple(osp.normpath(str(path)).split(osp.sep)[-parts:])
 
 
-def _numpy(value) -> np.ndarray:
-    value = getattr(value, 'tensor', value)
-    if isinstance(value, Tensor):
-        value = value.detach().cpu().numpy()
-    return np.asarray(value)
-
-
 @MODELS.register_module()
 class PRTFusion(Base3DDetector):
     """Refine a detector's stored 3D boxes with enhanced per-object depth (module docstring).
@@ -217,7 +211,8 @@ class PRTFusion(Base3DDetector):
                            f'{meta["img_path"]!r} (matched on {"/".join(key)})')
         pred3d = entry['pred_instances_3d']
         boxes = _numpy(pred3d['bboxes_3d']).astype(np.float32).reshape(-1, 7)
-        scores, labels = _numpy(pred3d['scores_3d']), _numpy(pred3d['labels_3d'])
+        scores = _numpy(pred3d['scores_3d'])
+        labels = _numpy(pred3d['labels_3d']).astype(np.int64)
         if 'pred_instances' in entry and 'bboxes' in entry['pred_instances'] and \
                 len(entry['pred_instances']['bboxes']) == len(boxes):
             boxes_2d = _numpy(entry['pred_instances']['bboxes']).reshape(-1, 4)
