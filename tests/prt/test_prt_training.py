@@ -53,10 +53,11 @@ def test_prt_overfits_a_few_objects_and_not_at_lr_zero(world, monkeypatch):
     untrained.init_weights()
     before = depth_scores(untrained, cfg)
     assert before['num_objects'] >= 15 and before['abs_rel'] > 0.15   # the noisy centroids
-    model, losses = memorise(cfg, iterations=50, lr=3e-3)
+    # lr 3e-3 oscillated (last losses 0.6 -> 7.6 with 2 threads); 1e-3 is stable with 1 and 2
+    model, losses = memorise(cfg, iterations=50, lr=1e-3)
     after = depth_scores(model, cfg)
     assert np.mean(losses[-5:]) < 0.5 * losses[0]
-    assert after['abs_rel'] < 0.4 * before['abs_rel']     # measured 0.228 -> 0.029
+    assert after['abs_rel'] < 0.4 * before['abs_rel']   # 0.228 -> 0.039 / 0.040 (1 / 2 threads)
     assert after['delta1'] > before['delta1']
     frozen, _ = memorise(cfg, iterations=50, lr=0.0)
     assert depth_scores(frozen, cfg)['abs_rel'] == pytest.approx(before['abs_rel'], rel=1e-6)
