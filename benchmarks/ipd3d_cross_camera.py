@@ -14,7 +14,11 @@ Per test camera it reports two depth measurements and the detection metrics:
 
 - probe: for every fully visible ground-truth object (not occluded, not truncated), the
   depth the head regresses at the object's own heatmap cell, where training supervises it
-  (:func:`depth_at_centres`), whether or not the object is detected: the depth branch's bias;
+  (:func:`depth_at_centres`), whether or not the object is detected: the depth branch's bias.
+  An object whose centre falls off a method's feature map (image-level IPD zooms the image,
+  so its borders differ) has no probe value for it; every method is scored on the objects
+  that all methods of the run probe, per test camera (:func:`common_objects`; the counts
+  before intersecting are reported too), up to ``--probe-max-depth`` and over all depths;
 - matched: ground-truth objects matched to a prediction (score >= ``--score-thr``) in the
   *image* (nearest projected centre within half the 2D box diagonal; image-space matching
   keeps objects whose depth is badly wrong, which 3D matching would drop);
@@ -22,19 +26,24 @@ Per test camera it reports two depth measurements and the detection metrics:
   |dz| / z (the probe's of objects up to ``--probe-max-depth``); and from
   :class:`mono3d_plugins.evaluation.CameraGroupMetric` (nuScenes definitions): mAP and ATE.
 
-Writes ``results.json``, ``results.md`` and ``depth_error_vs_distance.png`` (probe, signed
-error per 5 m bin) into ``--out``. Trained checkpoints are kept: a second call with the same
-``--out`` only evaluates.
+Every method is trained once per ``--seeds`` training seed on the same data (generated with
+``--data-seed``). Writes ``results.json`` (every probe and matched pair, with its object id),
+``results.md`` and ``depth_error_vs_distance_seed<S>.png`` (probe on the common objects,
+signed error per 5 m bin) into ``--out``, and copies the json / markdown to ``--results``
+when given. Trained checkpoints are kept: a second call with the same ``--out`` only
+evaluates.
 
-    python benchmarks/ipd3d_cross_camera.py --out work_dirs/ipd3d_cross_camera
+    python benchmarks/ipd3d_cross_camera.py --out work_dirs/ipd3d_cross_camera --seeds 0 1
 """
 import argparse
 import os
+import shutil
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from _results import command_line
 from synthetic_eval import (
     depth_matches,
     depth_summary,
@@ -74,7 +83,10 @@ def parse_args(argv=None):
     parser.add_argument('--test-frames', type=int, default=60)
     parser.add_argument('--epochs', type=int, default=6,
                         help='epochs of the one-camera trainings (two cameras: half)')
-    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--seeds', type=int, nargs='+', default=[0],
+                        help='training seeds (every method is trained once per seed)')
+    parser.add_argument('--data-seed', type=int, default=0,
+                        help='seed of the synthetic scenes (test scenes: data seed + 1000)')
     parser.add_argument('--scale', type=float, default=0.2,
                         help='network input = scale x camera image size (same for all cameras)')
     parser.add_argument('--score-thr', type=float, default=0.3)
@@ -87,6 +99,9 @@ def parse_args(argv=None):
     parser.add_argument('--methods', nargs='+', choices=list(METHODS), default=list(METHODS))
     parser.add_argument('--checkpoint-interval', type=int, default=None,
                         help='also keep checkpoints every N epochs (to follow the training)')
+    parser.add_argument('--results', type=Path, default=None,
+                        help='also write the results to <stem>.json / <stem>.md, e.g. '
+                        'benchmarks/results/ipd3d_cross_camera')
     return parser.parse_args(argv)
 
 
@@ -105,10 +120,10 @@ def prepare_data(out: Path, args) -> dict:
     roots = dict(train=out / 'data_train', test=out / 'data_test')
     if not all((roots['train'] / f'{c}_infos_train.pkl').is_file() for c in TRAIN_CAMERAS):
         synthetic.generate(roots['train'], frames=args.train_frames, val_frames=4,
-                           cameras=TRAIN_CAMERAS, seed=args.seed)
+                           cameras=TRAIN_CAMERAS, seed=args.data_seed)
     if not all((roots['test'] / f'{c}_infos_val.pkl').is_file() for c in TEST_CAMERAS):
         synthetic.generate(roots['test'], frames=1, val_frames=args.test_frames,
-                           cameras=TEST_CAMERAS, seed=args.seed + 1000)
+                           cameras=TEST_CAMERAS, seed=args.data_seed + 1000)
     return roots
 
 
@@ -123,7 +138,7 @@ def train_resize_keys(cfg) -> list:
 
 
 def train(config: Path, work_dir: Path, data_root: Path, resize_keys: list, cameras: tuple,
-          args) -> Path:
+          seed: int, args) -> Path:
     """Train on ``cameras`` for the same number of iterations whatever their count: with
     ``n`` cameras (n times the images) ``args.epochs // n`` epochs."""
     size = input_size(TRAIN_CAMERA, args.scale)  # front and rear are both 1600 x 900
@@ -131,7 +146,7 @@ def train(config: Path, work_dir: Path, data_root: Path, resize_keys: list, came
     if args.checkpoint_interval:
         options.append(f'default_hooks.checkpoint.interval={args.checkpoint_interval}')
     return train_config(config, work_dir, data_root, max(1, args.epochs // len(cameras)),
-                        args.seed, options, threads=max(1, 2 // args.jobs))
+                        seed, options, threads=max(1, 2 // args.jobs))
 
 
 def camera_dataset(cfg, data_root: Path, camera: str, image_level: bool, args):
@@ -150,15 +165,18 @@ def camera_dataset(cfg, data_root: Path, camera: str, image_level: bool, args):
 
 
 def depth_at_centres(model, dataset) -> np.ndarray:
-    """``(z_gt, z_pred)`` of every fully visible ground-truth object, with ``z_pred`` the
-    depth the head regresses at the object's own heatmap cell (SMOKE's depth channel 0 at the
-    integer feature-map position of the projected 3D centre, decoded by the head's coder).
+    """``(sample, object, z_gt, z_pred)`` rows (N, 4) of every fully visible ground-truth
+    object, with ``z_pred`` the depth the head regresses at the object's own heatmap cell
+    (SMOKE's depth channel 0 at the integer feature-map position of the projected 3D centre,
+    decoded by the head's coder); ``sample`` / ``object`` are the dataset index and the index
+    among the sample's ground truth, the object's id for :func:`common_objects`.
 
     This reads the depth regression where training supervised it, whether or not the object
     is detected, so it measures the intrinsic bias of the depth branch alone. The position
     is ``trans_mat @ project(cam2img, centre)`` with the ``cam2img`` the head decodes with:
     the real camera for the baseline, the virtual one set by ``VirtualCameraTransform`` or
-    by the ``IPDNeck`` for IPD (depth is the same in both cameras, Eq. 1).
+    by the ``IPDNeck`` for IPD (depth is the same in both cameras, Eq. 1). Objects whose
+    cell falls off the feature map have no row.
     """
     import torch
     from mmengine.dataset import pseudo_collate
@@ -169,8 +187,9 @@ def depth_at_centres(model, dataset) -> np.ndarray:
     with torch.no_grad():
         for i in range(len(dataset)):
             ann = dataset.get_data_info(i)['eval_ann_info']
-            visible = (np.asarray(ann['occluded']) == 0) & (np.asarray(ann['truncated']) == 0)
-            if not visible.any():
+            visible = np.flatnonzero((np.asarray(ann['occluded']) == 0)
+                                     & (np.asarray(ann['truncated']) == 0))
+            if not len(visible):
                 continue
             batch = model.data_preprocessor(pseudo_collate([dataset[i]]), training=False)
             samples = batch['data_samples']
@@ -189,8 +208,25 @@ def depth_at_centres(model, dataset) -> np.ndarray:
             inside = ((cells >= 0) & (cells < [width, height])).all(1)
             offsets = bbox_pred[0, cells[inside, 1], cells[inside, 0]]
             depth = model.bbox_head.bbox_coder._decode_depth(offsets).numpy()
-            rows += list(zip(centres[inside, 2].tolist(), depth.tolist()))
-    return np.asarray(rows, dtype=np.float64).reshape(-1, 2)
+            rows += [(i, g, z, d) for g, z, d in
+                     zip(visible[inside].tolist(), centres[inside, 2].tolist(), depth.tolist())]
+    return np.asarray(rows, dtype=np.float64).reshape(-1, 4)
+
+
+def common_objects(probes) -> set:
+    """The ``(sample, object)`` ids present in every one of ``probes`` (rows of
+    :func:`depth_at_centres`): the one object set all methods are scored on."""
+    sets = [set(map(tuple, np.asarray(rows)[:, :2].astype(int).tolist())) for rows in probes]
+    return set.intersection(*sets) if sets else set()
+
+
+def probe_on(rows, common: set, max_depth: float = float('inf')) -> np.ndarray:
+    """``(z_gt, z_pred)`` pairs of the probe ``rows`` whose object is in ``common`` and whose
+    ground-truth depth is at most ``max_depth``."""
+    rows = np.asarray(rows, dtype=np.float64).reshape(-1, 4)
+    keep = np.array([(int(a), int(b)) in common for a, b in rows[:, :2]], dtype=bool)
+    keep &= rows[:, 2] <= max_depth
+    return rows[keep][:, 2:]
 
 
 def evaluate(config: Path, checkpoint: Path, data_root: Path, image_level: bool, args) -> dict:
@@ -210,16 +246,33 @@ def evaluate(config: Path, checkpoint: Path, data_root: Path, image_level: bool,
         samples = predict_samples(model, dataset)
         zz = depth_matches(samples, args.score_thr)
         group = group_metrics(samples, cfg.class_names)
-        probe = depth_at_centres(model, dataset)
         per_camera[camera] = dict(
             **depth_summary(zz), mAP=group.get('cam/mAP'), mATE=group.get('cam/mATE'),
-            pairs=zz.tolist(), probe=depth_summary(probe[probe[:, 0] <= args.probe_max_depth]),
-            probe_all=depth_summary(probe), probe_pairs=probe.tolist())
+            pairs=zz.tolist(), probe_rows=depth_at_centres(model, dataset).tolist())
     return per_camera
 
 
+def score_probes(results: dict, max_depth: float) -> dict:
+    """Per test camera, the common object set of all methods and seeds of ``results``
+    (``{method: {seed: {camera: evaluate() result}}}``); adds to each camera's result the
+    probe summaries on it: ``probe`` (up to ``max_depth``), ``probe_all`` (all depths) and
+    ``probe_own_n`` (the method's own count before intersecting). Returns ``{camera: n}``."""
+    counts = {}
+    for camera in TEST_CAMERAS:
+        runs = [per_seed[seed][camera] for per_seed in results.values() for seed in per_seed]
+        common = common_objects([r['probe_rows'] for r in runs])
+        counts[camera] = len(common)
+        for r in runs:
+            r['probe'] = depth_summary(probe_on(r['probe_rows'], common, max_depth))
+            r['probe_all'] = depth_summary(probe_on(r['probe_rows'], common))
+            r['probe_own_n'] = len(r['probe_rows'])
+    return counts
+
+
 def plot(results: dict, path: Path) -> None:
-    """Probe's mean signed depth error per 5 m ground-truth depth bin, one panel per method."""
+    """Probe's mean signed depth error on the common objects per 5 m ground-truth depth bin,
+    one panel per method (``{method: {camera: result}}`` of one seed, after
+    :func:`score_probes`)."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -229,9 +282,12 @@ def plot(results: dict, path: Path) -> None:
                              squeeze=False)
     for ax in axes.flat[len(results):]:
         ax.set_visible(False)
+    common = {camera: common_objects([per_camera[camera]['probe_rows']
+                                      for per_camera in results.values()])
+              for camera in TEST_CAMERAS}
     for ax, (method, per_camera) in zip(axes.flat, results.items()):
         for camera, res in per_camera.items():
-            zz = np.asarray(res['probe_pairs']).reshape(-1, 2)
+            zz = probe_on(res['probe_rows'], common[camera])
             if len(zz) == 0:
                 continue
             bins = np.arange(0, 65, 5.0)
@@ -251,23 +307,29 @@ def plot(results: dict, path: Path) -> None:
 
 
 def table(results: dict, focal: dict) -> list:
-    """Markdown rows: per method and test camera, probe and matched depth, mAP, ATE."""
-    def depth_cells(r):
-        return (f'{r["matched"]} | {fmt(r["depth_ratio_median"])} | '
+    """Markdown rows: per method, seed and test camera, the probe on the common objects (up
+    to the probe depth and over all depths), matched depth, mAP, ATE."""
+    def depth_cells(r, count=True):
+        return ((f'{r["matched"]} | ' if count else '') + f'{fmt(r["depth_ratio_median"])} | '
                 f'{fmt(r["mean_depth_err"], ".2f")} | {fmt(r["mean_abs_rel"])}')
 
-    lines = ['| method | trained on | camera | f (px) | f_train/f | probe n | probe median '
-             'z_pred/z_gt | probe mean abs err (m) | probe abs-rel | matched n | matched '
-             'median z_pred/z_gt | matched mean abs err (m) | matched abs-rel | mAP | mATE (m) |',
-             '|---|---|---|---|---|' + '---|' * 10]
-    for method, per_camera in results.items():
+    lines = ['| method | seed | trained on | camera | f_train/f | own probe n | probe n | '
+             'probe median z_pred/z_gt | probe mean abs err (m) | probe abs-rel | all-depth '
+             'probe n | all-depth median z_pred/z_gt | all-depth mean abs err (m) | all-depth '
+             'abs-rel | matched n | matched median z_pred/z_gt | matched mean abs err (m) | '
+             'matched abs-rel | mAP | mATE (m) |',
+             '|---|---|---|---|---|' + '---|' * 15]
+    for method, per_seed in results.items():
         cameras = METHODS[method][2]
-        for camera, r in per_camera.items():
-            ratio = ('seen' if camera in cameras and len(cameras) > 1
-                     else f'{focal[cameras[0]] / focal[camera]:.2f}')
-            lines.append(f'| {method} | {" + ".join(cameras)} | {camera} | {focal[camera]:.0f} '
-                         f'| {ratio} | {depth_cells(r["probe"])} | {depth_cells(r)} '
-                         f'| {fmt(r["mAP"])} | {fmt(r["mATE"])} |')
+        for seed, per_camera in per_seed.items():
+            for camera, r in per_camera.items():
+                ratio = ('seen' if camera in cameras and len(cameras) > 1
+                         else f'{focal[cameras[0]] / focal[camera]:.2f}')
+                lines.append(
+                    f'| {method} | {seed} | {" + ".join(cameras)} | {camera} | {ratio} | '
+                    f'{r["probe_own_n"]} | {depth_cells(r["probe"])} | '
+                    f'{depth_cells(r["probe_all"])} | {depth_cells(r)} | {fmt(r["mAP"])} | '
+                    f'{fmt(r["mATE"])} |')
     return lines
 
 
@@ -285,31 +347,48 @@ def main(argv=None):
     # parsed here, not in the threads: mmengine's config parsing is not thread-safe
     resize = {method: train_resize_keys(Config.fromfile(str(config)))
               for method, config in configs.items()}
+    runs = [(method, seed) for seed in args.seeds for method in configs]
 
-    def run(method):
+    def run(run_key):
+        method, seed = run_key
         t0 = time.perf_counter()
-        checkpoint = train(configs[method], out / configs[method].stem, roots['train'],
-                           resize[method], METHODS[method][2], args)
+        checkpoint = train(configs[method], out / f'{configs[method].stem}_seed{seed}',
+                           roots['train'], resize[method], METHODS[method][2], seed, args)
         return checkpoint, time.perf_counter() - t0
 
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        trained = dict(zip(configs, pool.map(run, configs)))
-    times = {method: t for method, (_, t) in trained.items()}
-    results = {method: evaluate(configs[method], checkpoint, roots['test'], METHODS[method][1],
-                                args)
-               for method, (checkpoint, _) in trained.items()}
+        trained = dict(zip(runs, pool.map(run, runs)))
+    times = {f'{method} seed {seed}': t for (method, seed), (_, t) in trained.items()}
+    results = {method: {seed: evaluate(configs[method], trained[method, seed][0],
+                                       roots['test'], METHODS[method][1], args)
+                        for seed in args.seeds}
+               for method in configs}
+    counts = score_probes(results, args.probe_max_depth)
     focal = {c: PRESETS[c].fx for c in TEST_CAMERAS}
-    lines = [f'# IPD3D cross-camera evidence (synthetic world, seed {args.seed})', '',
-             f'{args.train_frames} training scenes, {args.epochs} epochs on one camera (two '
-             f'cameras: {args.epochs // 2} epochs, the same iterations), input scale '
-             f'{args.scale}; tested on {args.test_frames} other scenes per camera. Geometry '
-             'predicts a baseline depth ratio of about f_train / f_test. Probe: objects up to '
-             f'{args.probe_max_depth:g} m.', '',
-             *table(results, focal)]
-    text = write_run_results(out, args, lines, results, times, start)
-    plot(results, out / 'depth_error_vs_distance.png')
+    seeds = ', '.join(map(str, args.seeds))
+    lines = [f'# IPD3D cross-camera evidence (synthetic world, training seeds {seeds})', '',
+             f'{args.train_frames} training scenes (data seed {args.data_seed}), {args.epochs} '
+             f'epochs on one camera (two cameras: {args.epochs // 2} epochs, the same '
+             f'iterations), input scale {args.scale}; tested on {args.test_frames} other scenes '
+             'per camera. Geometry predicts a baseline depth ratio of about f_train / f_test. '
+             'Probe: on the objects every method and seed probes (per camera: '
+             + ', '.join(f'{c} {n}' for c, n in counts.items()) + '; "own probe n" is a '
+             "method's count before intersecting), up to "
+             f'{args.probe_max_depth:g} m and over all depths; matched: score >= '
+             f'{args.score_thr}.', '', *table(results, focal), '',
+             f'Command: `{command_line(__file__, argv)}` (trainings {args.jobs} at once, '
+             f'{max(1, 2 // args.jobs)} thread(s) each).']
+    text = write_run_results(out, args, lines, dict(common_objects=counts, runs=results),
+                             times, start)
+    for seed in args.seeds:
+        plot({method: per_seed[seed] for method, per_seed in results.items()},
+             out / f'depth_error_vs_distance_seed{seed}.png')
+    if args.results is not None:
+        args.results.parent.mkdir(parents=True, exist_ok=True)
+        for suffix in ('.json', '.md'):
+            shutil.copyfile(out / f'results{suffix}', f'{args.results}{suffix}')
     print(text)
-    print(f'written: {out / "results.md"}, {out / "depth_error_vs_distance.png"}')
+    print(f'written: {out / "results.md"}, {out}/depth_error_vs_distance_seed*.png')
 
 
 if __name__ == '__main__':
