@@ -56,6 +56,8 @@ from torch import Tensor, nn
 
 from mono3d_plugins.geometry.intrinsics import sample_name
 
+from ..checks import check_choice
+
 DEPTH_MEAN = 30.837
 DEPTH_STD = 19.993
 MAX_DEPTH = 80.0
@@ -150,8 +152,7 @@ def downsample_depth(depth: Tensor, stride: int, reduce: str = 'mean') -> Tuple[
     without a valid pixel have depth 0 and ``valid`` False. ``reduce``:
     ``'mean'`` (average of the valid pixels) or ``'min'``.
     """
-    if reduce not in REDUCTIONS:
-        raise ValueError(f'reduce must be one of {REDUCTIONS}, got {reduce!r}')
+    check_choice('reduce', reduce, REDUCTIONS)
     stride = int(stride)
     if depth.shape[-2] % stride or depth.shape[-1] % stride:
         raise ValueError(f'depth size {tuple(depth.shape[-2:])} is not a multiple of the '
@@ -254,10 +255,8 @@ class DepthGuidance(BaseModule):
                  loss_depth: Optional[dict] = None, depth_key: str = 'depth_map',
                  gt_depth_key: str = 'gt_depth_map', init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
-        if mode not in MODES:
-            raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
-        if reduce not in REDUCTIONS:
-            raise ValueError(f'reduce must be one of {REDUCTIONS}, got {reduce!r}')
+        check_choice('mode', mode, MODES)
+        check_choice('reduce', reduce, REDUCTIONS)
         if not (depth_std > 0 and max_depth > 0):
             raise ValueError(f'depth_std and max_depth must be positive, got {depth_std}, '
                              f'{max_depth}')

@@ -68,6 +68,8 @@ from mono3d_plugins.geometry.keypoints import (
     gravity_to_bottom_center,
 )
 
+from ..checks import check_choice
+
 __all__ = ['GroundGuide', 'gravity_to_bottom_center']
 
 HEIGHT_SOURCES = ('extrinsics', 'fixed')
@@ -114,9 +116,7 @@ class GroundGuide:
                  cam2ego_key: str = 'cam2ego',
                  lidar2cam_key: str = 'lidar2cam',
                  cam2img_key: str = 'cam2img') -> None:
-        if height_source not in HEIGHT_SOURCES:
-            raise ValueError(f'GroundGuide: height_source must be one of {HEIGHT_SOURCES}, '
-                             f'got {height_source!r}')
+        check_choice('height_source', height_source, HEIGHT_SOURCES, 'GroundGuide')
         if not camera_height > 0:
             raise ValueError(f'GroundGuide: camera_height must be positive, got {camera_height}')
         if not max_depth > 0:

@@ -30,6 +30,8 @@ from mmdet3d.registry import MODELS
 from mmengine.model import BaseModule
 from torch import Tensor, nn
 
+from ..checks import check_choice
+
 MODES = ('none', 'fixed4', 'fixed8', 'learnable8')
 FIXED_KERNELS = {
     'fixed4': ((0.0, 1 / 8, 0.0), (1 / 8, 1 / 2, 1 / 8), (0.0, 1 / 8, 0.0)),
@@ -56,14 +58,9 @@ class FeatureExpansion(BaseModule):
                  shared: bool = False, padding_mode: str = 'zeros',
                  init_cfg: Optional[dict] = None):
         super().__init__(init_cfg=init_cfg)
-        if mode not in MODES:
-            raise ValueError(f'FeatureExpansion: mode must be one of {MODES}, got {mode!r}')
-        if init not in FIXED_KERNELS:
-            raise ValueError(f'FeatureExpansion: init must be one of {tuple(FIXED_KERNELS)}, '
-                             f'got {init!r}')
-        if padding_mode not in PADDING_MODES:
-            raise ValueError(f'FeatureExpansion: padding_mode must be one of {PADDING_MODES}, '
-                             f'got {padding_mode!r}')
+        check_choice('mode', mode, MODES, 'FeatureExpansion')
+        check_choice('init', init, FIXED_KERNELS, 'FeatureExpansion')
+        check_choice('padding_mode', padding_mode, PADDING_MODES, 'FeatureExpansion')
         if int(channels) < 1:
             raise ValueError(f'FeatureExpansion: channels must be positive, got {channels}')
         self.channels = int(channels)

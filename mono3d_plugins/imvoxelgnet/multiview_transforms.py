@@ -39,6 +39,8 @@ from mmdet3d.registry import TRANSFORMS
 
 from mono3d_plugins.geometry.intrinsics import CameraInputError, sample_name
 
+from ..checks import check_choice
+
 __all__ = ['MultiViewImages', 'RandomShiftOrigin', 'SAMPLINGS', 'SHORT_VIEWS',
            'check_projection', 'select_views']
 
@@ -65,10 +67,8 @@ def select_views(n_available: int, n_views: int, sampling: str = 'random',
         CameraInputError: no view at all, or ``n < N`` with ``short_views='error'``.
         ValueError: unknown ``sampling`` / ``short_views`` or ``n_views < 1``.
     """
-    if sampling not in SAMPLINGS:
-        raise ValueError(f'sampling must be one of {SAMPLINGS}, got {sampling!r}')
-    if short_views not in SHORT_VIEWS:
-        raise ValueError(f'short_views must be one of {SHORT_VIEWS}, got {short_views!r}')
+    check_choice('sampling', sampling, SAMPLINGS)
+    check_choice('short_views', short_views, SHORT_VIEWS)
     if int(n_views) != n_views or n_views < 1:
         raise ValueError(f'n_views must be a positive integer, got {n_views!r}')
     if n_available < 1:

@@ -37,13 +37,14 @@ import torch
 from mmdet3d.registry import MODELS
 from torch import Tensor, nn
 
+from ..checks import check_choice
+
 NORMALIZE_MODES = ('image', 'batch')
 
 
 def _set_index(conf_logits: Tensor, batch_idx: Optional[Tensor], normalize: str) -> Tensor:
     """Map every object to its normalisation set, as indices ``0 .. S-1`` (shape (N,))."""
-    if normalize not in NORMALIZE_MODES:
-        raise ValueError(f'normalize must be one of {NORMALIZE_MODES}, got {normalize!r}')
+    check_choice('normalize', normalize, NORMALIZE_MODES)
     if normalize == 'batch':
         return conf_logits.new_zeros(conf_logits.shape, dtype=torch.long)
     if batch_idx is None:
@@ -136,8 +137,7 @@ class ORCLoss(nn.Module):
     def __init__(self, normalize: str = 'image', eps: float = 1e-6,
                  loss_weight: float = 1.0) -> None:
         super().__init__()
-        if normalize not in NORMALIZE_MODES:
-            raise ValueError(f'normalize must be one of {NORMALIZE_MODES}, got {normalize!r}')
+        check_choice('normalize', normalize, NORMALIZE_MODES)
         self.normalize = normalize
         self.eps = eps
         self.loss_weight = loss_weight

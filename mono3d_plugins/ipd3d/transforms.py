@@ -35,6 +35,8 @@ from mono3d_plugins.geometry.intrinsics import CameraInputError, sample_name
 from mono3d_plugins.geometry.projection import OPENCV_TO_CONTINUOUS
 from mono3d_plugins.geometry.virtual_camera import virtual_camera, warp_instances_2d
 
+from ..checks import check_choice
+
 CENTERS = ('principal_point', 'image_center')
 
 #: ``Pack3DDetInputs``' default ``meta_keys`` plus ``'ipd_affine'``.
@@ -59,8 +61,7 @@ def like(template, value: np.ndarray):
 def check_ipd_options(virtual_focal: float, center: str,
                       scale_limits: Optional[Sequence[float]]) -> None:
     """Validate the options shared by ``IPDNeck`` and ``VirtualCameraTransform``."""
-    if center not in CENTERS:
-        raise ValueError(f'center must be one of {CENTERS}, got {center!r}')
+    check_choice('center', center, CENTERS)
     if not (np.isfinite(virtual_focal) and virtual_focal > 0):
         raise ValueError(f'virtual_focal must be finite and positive, got {virtual_focal}')
     if scale_limits is not None and not 0 < scale_limits[0] <= scale_limits[1]:

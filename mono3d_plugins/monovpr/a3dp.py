@@ -58,6 +58,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 import torch
 
+from ..checks import check_choice
 from ..geometry.rotations import euler_to_quaternion, rotation_distance_deg
 
 __all__ = ['AREA_RANGES', 'DISTANCE_BINS', 'MAX_DETS', 'OFFICIAL_SUMMARY_NAMES',
@@ -125,12 +126,8 @@ def a3dp_criteria(rotation: str = 'paper', translation: str = 'abs') -> A3DPCrit
     """
     rotations = dict(paper=(30.0, 3.0), official=(50.0, 5.0))
     translations = dict(abs=(2.8, 0.1), rel=(0.10, 0.01))
-    if rotation not in rotations:
-        raise ValueError(f"a3dp_criteria: rotation must be one of {sorted(rotations)}, "
-                         f"got {rotation!r}")
-    if translation not in translations:
-        raise ValueError(f"a3dp_criteria: translation must be one of {sorted(translations)}, "
-                         f"got {translation!r}")
+    check_choice('rotation', rotation, rotations, 'a3dp_criteria')
+    check_choice('translation', translation, translations, 'a3dp_criteria')
     return A3DPCriteria(shape_sim=_steps(0.5, 0.95), translation=_steps(*translations[translation]),
                         rotation_deg=_steps(*rotations[rotation]),
                         relative=translation == 'rel')

@@ -54,6 +54,7 @@ from mmengine.logging import print_log
 from mmengine.structures import BaseDataElement
 from pycocotools import mask as mask_utils
 
+from ..checks import check_choice
 from ..evaluation.metric_tables import text_table
 from ..geometry.rotations import quaternion_to_euler
 from .a3dp import (
@@ -136,8 +137,7 @@ class A3DPMetric(BaseMetric):
                  distance_bins: Optional[Dict[str, Sequence[float]]] = None,
                  collect_device: str = 'cpu', prefix: Optional[str] = None):
         super().__init__(collect_device=collect_device, prefix=prefix)
-        if mode not in MODES:
-            raise ValueError(f'A3DPMetric: mode must be one of {MODES}, got {mode!r}')
+        check_choice('mode', mode, MODES, 'A3DPMetric')
         self.mode = mode
         rotation = rotation_thresholds or mode
         self.criteria: Dict[str, A3DPCriteria] = dict(

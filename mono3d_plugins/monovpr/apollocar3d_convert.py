@@ -50,6 +50,7 @@ from pycocotools import mask as mask_utils
 from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
+from ..checks import check_choice
 from ..datasets.apollocar3d_raw import (
     CAR_MODEL_NAMES,
     NUM_KEYPOINTS,
@@ -227,9 +228,7 @@ def convert_apollocar3d(root: str, out_dir: str, splits: Optional[Dict[str, str]
     cam2img = camera_matrix(camera)
     size = (camera['height'], camera['width'])
     library = CarModelLibrary(root, flip_xy)
-    if keypoint_assignment not in KEYPOINT_ASSIGNMENTS:
-        raise ValueError(f'keypoint_assignment must be one of {KEYPOINT_ASSIGNMENTS}, '
-                         f'got {keypoint_assignment!r}')
+    check_choice('keypoint_assignment', keypoint_assignment, KEYPOINT_ASSIGNMENTS)
     has_keypoints = osp.isdir(osp.join(root, 'keypoints'))
     if keypoints and not has_keypoints:
         raise ApolloCar3DFormatError(f'{osp.join(root, "keypoints")}: keypoints were asked '

@@ -36,6 +36,8 @@ from mmdet3d.registry import MODELS
 from mmengine.model import BaseModule
 from torch import Tensor, nn
 
+from ..checks import check_choice
+
 GDA_MODES = ('full', 'ldp', 'ggp', 'none')
 
 
@@ -45,8 +47,7 @@ class GatedDualPathAttention(nn.Module):
     def __init__(self, channels: int, mode: str = 'full', gate_pool_size: int = 1,
                  norm_cfg: Optional[dict] = None) -> None:
         super().__init__()
-        if mode not in GDA_MODES:
-            raise ValueError(f'GDA mode must be one of {GDA_MODES}, got {mode!r}')
+        check_choice('GDA mode', mode, GDA_MODES)
         self.mode = mode
         self.gate_pool_size = gate_pool_size
         norm_cfg = norm_cfg or dict(type='GN', num_groups=min(32, channels))

@@ -48,6 +48,7 @@ from mmdet.structures.bbox import bbox2roi, get_box_tensor, scale_boxes
 from mmdet3d.registry import MODELS
 from torch import Tensor, nn
 
+from ..checks import check_choice
 from ..geometry.rotations import (
     euler_to_matrix,
     euler_to_quaternion,
@@ -161,12 +162,8 @@ class MonoVPRRoIHead(StandardRoIHead):
                  keypoint_head: Optional[dict] = None, keypoint_channels: int = 128,
                  keypoints_in_training: str = 'predicted', **kwargs) -> None:
         super().__init__(**kwargs)
-        if keypoints_in_training not in KEYPOINT_SOURCES:
-            raise ValueError(f'keypoints_in_training must be one of {KEYPOINT_SOURCES}, got '
-                             f'{keypoints_in_training!r}')
-        if rotation_mode not in ROTATION_MODES:
-            raise ValueError(f'rotation_mode must be one of {tuple(ROTATION_MODES)}, '
-                             f'got {rotation_mode!r}')
+        check_choice('keypoints_in_training', keypoints_in_training, KEYPOINT_SOURCES)
+        check_choice('rotation_mode', rotation_mode, ROTATION_MODES)
         basis = load_shape_basis(shape_basis)
         self.register_buffer('model_vertices', basis['model_vertices'].float())
         car_ids = basis['car_ids'].long()

@@ -41,6 +41,7 @@ import numpy as np
 import trimesh
 from tqdm import tqdm
 
+from ..checks import check_choice
 from ..datasets.apollocar3d_raw import CAR_MODEL_NAMES, read_car_model
 
 __all__ = ['BASIS_TYPES', 'build_shape_basis', 'default_template', 'load_template',
@@ -172,8 +173,7 @@ def build_shape_basis(models: Sequence[Tuple[int, np.ndarray, np.ndarray]],
     """
     if not models:
         raise ValueError('build_shape_basis: no car models given')
-    if basis not in BASIS_TYPES:
-        raise ValueError(f'build_shape_basis: basis must be one of {BASIS_TYPES}, got {basis!r}')
+    check_choice('basis', basis, BASIS_TYPES, 'build_shape_basis')
     if basis == 'models' and num_components is not None:
         raise ValueError("build_shape_basis: num_components applies to basis='pca' only "
                          '(the models basis has one direction per model)')

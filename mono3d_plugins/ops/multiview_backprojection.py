@@ -46,6 +46,7 @@ import torch.nn.functional as F
 from mmdet3d.structures.bbox_3d import points_cam2img
 from torch import Tensor
 
+from ..checks import check_choice
 from ..geometry import CameraInputError
 
 __all__ = ['MODES', 'backproject_views', 'check_projections', 'check_view_shapes',
@@ -226,8 +227,7 @@ def backproject_views(features: Tensor, points: Tensor, projections: Tensor,
         tuple: the volume ``(C, P)`` (module docstring: ``V(X)``) and the number of views that
         see each voxel ``(P,)`` (``M(X)``, float; ``> 0`` is the valid mask).
     """
-    if mode not in MODES:
-        raise ValueError(f'backproject_views: mode must be one of {MODES}, got {mode!r}')
+    check_choice('mode', mode, MODES, 'backproject_views')
     if features.ndim != 4 or projections.shape != (features.shape[0], 4, 4):
         raise ValueError(f'backproject_views: features (V, C, h, w) and projections (V, 4, 4) '
                          f'needed, got {tuple(features.shape)} and {tuple(projections.shape)}')

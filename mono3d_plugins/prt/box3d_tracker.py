@@ -54,6 +54,7 @@ from scipy.optimize import linear_sum_assignment
 
 from mono3d_plugins.evaluation import rotate_iou_cpu_eval
 
+from ..checks import check_choice
 from .kalman import BatchedKalmanFilter
 
 __all__ = ['KalmanBox3DTracker', 'Tracks3D', 'box3d_center_distance', 'box3d_iou_camera',
@@ -148,9 +149,8 @@ class KalmanBox3DTracker:
                  min_hits: int = 3, class_settings: Optional[Dict[Union[int, str], dict]] = None,
                  classes: Optional[Sequence[str]] = None,
                  orientation_correction: Optional[str] = 'ab3dmot') -> None:
-        if orientation_correction not in ORIENTATION_CORRECTIONS:
-            raise ValueError('KalmanBox3DTracker: orientation_correction must be one of '
-                             f'{ORIENTATION_CORRECTIONS}, got {orientation_correction!r}')
+        check_choice('orientation_correction', orientation_correction, ORIENTATION_CORRECTIONS,
+                     'KalmanBox3DTracker')
         self.default = self._check_setting(
             dict(cost=cost, threshold=threshold, max_age=max_age, min_hits=min_hits), 'default')
         self.class_settings = {}
@@ -170,9 +170,7 @@ class KalmanBox3DTracker:
         unknown = set(setting) - {'cost', 'threshold', 'max_age', 'min_hits'}
         if unknown:
             raise ValueError(f'KalmanBox3DTracker ({where}): unknown setting(s) {sorted(unknown)}')
-        if setting['cost'] not in COSTS:
-            raise ValueError(f'KalmanBox3DTracker ({where}): cost must be one of {COSTS}, got '
-                             f"{setting['cost']!r}")
+        check_choice('cost', setting['cost'], COSTS, f'KalmanBox3DTracker ({where})')
         if setting['max_age'] < 0 or setting['min_hits'] < 0:
             raise ValueError(f'KalmanBox3DTracker ({where}): max_age and min_hits must be >= 0')
         return dict(setting, threshold=float(setting['threshold']))

@@ -26,6 +26,8 @@ from mmdet3d.registry import METRICS
 from mmengine.evaluator import BaseMetric
 from mmengine.logging import print_log
 
+from ..checks import check_choice
+
 __all__ = ['ObjectDepthMetric', 'depth_errors', 'lidar_percentile_depth',
            'points_in_camera_boxes']
 
@@ -123,9 +125,7 @@ class ObjectDepthMetric(BaseMetric):
                  pred_depth_key: str = 'depths', points_key: str = 'points',
                  collect_device: str = 'cpu', prefix: Optional[str] = None) -> None:
         super().__init__(collect_device=collect_device, prefix=prefix)
-        if gt_depth not in GT_DEPTHS:
-            raise ValueError(f'ObjectDepthMetric: gt_depth must be one of {GT_DEPTHS}, got '
-                             f'{gt_depth!r}')
+        check_choice('gt_depth', gt_depth, GT_DEPTHS, 'ObjectDepthMetric')
         if not 0. <= percentile <= 100.:
             raise ValueError(f'ObjectDepthMetric: percentile must be in [0, 100], got {percentile}')
         self.depth_range = tuple(float(v) for v in depth_range)

@@ -24,6 +24,7 @@ import numpy as np
 from mmdet3d.registry import METRICS, TASK_UTILS
 from mmengine.evaluator import BaseMetric
 
+from ..checks import check_choice
 from ..geometry import compose_poses, invert_pose
 from .box3d_tracker import box3d_center_distance, box3d_iou_camera
 from .depth_metric import _numpy
@@ -56,9 +57,7 @@ class MOTMetric(BaseMetric):
                  score_threshold: float = 0.0, collect_device: str = 'cpu',
                  prefix: Optional[str] = None) -> None:
         super().__init__(collect_device=collect_device, prefix=prefix)
-        if similarity not in SIMILARITIES:
-            raise ValueError(f'MOTMetric: similarity must be one of {SIMILARITIES}, got '
-                             f'{similarity!r}')
+        check_choice('similarity', similarity, SIMILARITIES, 'MOTMetric')
         if similarity == 'iou_2d' and tracker is not None:
             raise ValueError("MOTMetric: a 3D tracker needs 3D predictions, not 'iou_2d'")
         self.similarity = similarity

@@ -50,6 +50,7 @@ from torch import Tensor, nn
 
 from mono3d_plugins.geometry import compose_poses, invert_pose
 
+from ..checks import check_choice
 from .pseudo_lidar_encoder import PatchBatch
 
 __all__ = ['MODES', 'PRTFusionHead', 'TrackletBatch', 'ego_motion_compensation']
@@ -187,11 +188,8 @@ class PRTFusionHead(BaseModule):
         pl_encoder = copy.deepcopy(pl_encoder or DEFAULT_PL_ENCODER)
         roi_extractor = copy.deepcopy(roi_extractor or DEFAULT_ROI_EXTRACTOR)
         loss_depth = copy.deepcopy(loss_depth or DEFAULT_LOSS_DEPTH)
-        if mode not in MODES:
-            raise ValueError(f'PRTFusionHead: mode must be one of {MODES}, got {mode!r}')
-        if temporal_pool not in TEMPORAL_POOLS:
-            raise ValueError(f'PRTFusionHead: temporal_pool must be one of {TEMPORAL_POOLS}, '
-                             f'got {temporal_pool!r}')
+        check_choice('mode', mode, MODES, 'PRTFusionHead')
+        check_choice('temporal_pool', temporal_pool, TEMPORAL_POOLS, 'PRTFusionHead')
         if (mode in TEMPORAL_MODES) != (num_prev_frames >= 1) or num_prev_frames < 0:
             raise ValueError(f'PRTFusionHead: mode {mode!r} needs num_prev_frames '
                              f"{'>= 1' if mode in TEMPORAL_MODES else '= 0'}, got "

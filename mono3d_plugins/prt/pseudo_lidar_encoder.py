@@ -42,6 +42,8 @@ from torch import Tensor, nn
 
 from mono3d_plugins.geometry import depth_to_points, transform_points
 
+from ..checks import check_choice
+
 __all__ = ['PatchBatch', 'PseudoLidarPatchEncoder', 'masked_max_pool', 'sample_box_patches']
 
 SAMPLING_MODES = ('bilinear', 'nearest')
@@ -114,8 +116,7 @@ def sample_box_patches(points: Tensor, valid: Tensor, boxes: Tensor, batch_idx: 
     Returns:
         tuple: points ``(K, 3, G_h, G_w)`` (zero where invalid) and validity ``(K, G_h, G_w)``.
     """
-    if mode not in SAMPLING_MODES:
-        raise ValueError(f'sample_box_patches: mode must be one of {SAMPLING_MODES}, got {mode!r}')
+    check_choice('mode', mode, SAMPLING_MODES, 'sample_box_patches')
     num_images, height, width = valid.shape
     _check_boxes(boxes, batch_idx, num_images)
     gh, gw = grid_size
@@ -196,12 +197,8 @@ class PseudoLidarPatchEncoder(BaseModule):
                  norm_cfg: Optional[dict] = DEFAULT_NORM,
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
-        if encoder_type not in ENCODER_TYPES:
-            raise ValueError(f'PseudoLidarPatchEncoder: encoder_type must be one of '
-                             f'{ENCODER_TYPES}, got {encoder_type!r}')
-        if sampling not in SAMPLING_MODES:
-            raise ValueError(f'PseudoLidarPatchEncoder: sampling must be one of '
-                             f'{SAMPLING_MODES}, got {sampling!r}')
+        check_choice('encoder_type', encoder_type, ENCODER_TYPES, 'PseudoLidarPatchEncoder')
+        check_choice('sampling', sampling, SAMPLING_MODES, 'PseudoLidarPatchEncoder')
         if len(grid_size) != 2 or min(grid_size) < 1 or not channels:
             raise ValueError(f'PseudoLidarPatchEncoder: grid_size must be (G_h, G_w) >= 1 and '
                              f'channels non-empty, got {grid_size}, {channels}')

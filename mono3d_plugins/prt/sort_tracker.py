@@ -52,6 +52,7 @@ from mmdet3d.registry import TASK_UTILS
 from mmengine.logging import print_log
 from scipy.optimize import linear_sum_assignment
 
+from ..checks import check_choice
 from .kalman import BatchedKalmanFilter
 
 __all__ = ['Sort2DTracker', 'Tracks2D', 'boxes_to_measurements', 'iou_2d',
@@ -129,9 +130,7 @@ class Sort2DTracker:
 
     def __init__(self, max_age: int = 1, min_hits: int = 3, iou_threshold: float = 0.3,
                  association: str = 'iou') -> None:
-        if association not in ASSOCIATIONS:
-            raise ValueError(f'Sort2DTracker: association must be one of {ASSOCIATIONS}, '
-                             f'got {association!r}')
+        check_choice('association', association, ASSOCIATIONS, 'Sort2DTracker')
         if max_age < 0 or min_hits < 0 or not 0. <= iou_threshold <= 1.:
             raise ValueError('Sort2DTracker: need max_age >= 0, min_hits >= 0 and '
                              f'0 <= iou_threshold <= 1; got {max_age}, {min_hits}, '

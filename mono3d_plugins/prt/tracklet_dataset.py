@@ -86,6 +86,7 @@ from mmdet3d.registry import DATASETS
 from mmdet3d.structures import CameraInstance3DBoxes
 from mmengine.logging import print_log
 
+from ..checks import check_choice
 from ..geometry import CameraInputError, check_pose, to_4x4
 from .sort_tracker import Sort2DTracker
 from .tracklet_sources import load_source_records
@@ -170,9 +171,7 @@ def assemble_tracklet_records(records: List[dict], num_prev_frames: int,
     (``sequences_reordered``, ``frames_without_pose``, ``bad_boxes``,
     ``tracklets_of_length_one``), which are also logged.
     """
-    if association not in ASSOCIATIONS:
-        raise ValueError(f'{where}: association must be one of {ASSOCIATIONS}, got '
-                         f'{association!r}')
+    check_choice('association', association, ASSOCIATIONS, where)
     if int(num_prev_frames) != num_prev_frames or num_prev_frames < 0:
         raise ValueError(f'{where}: num_prev_frames must be an integer >= 0, got '
                          f'{num_prev_frames!r}')
@@ -280,9 +279,7 @@ class TrackletDataset(Det3DDataset):
                  depth_dir: Optional[str] = None, camera: str = 'CAM_FRONT',
                  data_prefix: Optional[dict] = None, box_type_3d: str = 'Camera',
                  modality: Optional[dict] = None, **kwargs) -> None:
-        if association not in ASSOCIATIONS:
-            raise ValueError(f'TrackletDataset: association must be one of {ASSOCIATIONS}, '
-                             f'got {association!r}')
+        check_choice('association', association, ASSOCIATIONS, 'TrackletDataset')
         self.num_prev_frames = num_prev_frames
         self.source = source
         self.association = association

@@ -72,6 +72,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from ..checks import check_choice
 from .cameras import CameraSpec, get_camera, lidar2ego
 from .render import ObjectView, render
 from .scene import Object3D, Taxonomy, get_taxonomy, sample_scene
@@ -331,8 +332,7 @@ def dataset_cfg(out_dir: str, camera: str, split: str, pipeline: Sequence[dict] 
             cannot name (``KittiDataset`` knows no nuScenes classes and
             ``NuScenesDataset`` no KITTI ones).
     """
-    if split not in SPLITS:
-        raise ValueError(f'split must be one of {SPLITS}, got {split!r}')
+    check_choice('split', split, SPLITS)
     manifest = load_manifest(out_dir)
     tax = get_taxonomy(manifest['taxonomy'])
     cams = manifest['cameras']
