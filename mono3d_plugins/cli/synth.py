@@ -8,6 +8,8 @@ import argparse
 import sys
 from typing import List, Optional
 
+from mono3d_plugins.cli.generators import generate_or_usage_error
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line parser of ``mono3d-synth``."""
@@ -37,12 +39,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     cameras = [c.strip() for c in args.cameras.split(',') if c.strip()]
-    try:
-        paths = generate(args.out, args.frames, cameras=cameras, seed=args.seed,
-                         val_frames=args.val_frames, taxonomy=args.taxonomy,
-                         progress=not args.no_progress)
-    except ValueError as exc:
-        parser.error(str(exc))
+    paths = generate_or_usage_error(parser, generate, args.out, args.frames, cameras=cameras,
+                                    seed=args.seed, val_frames=args.val_frames,
+                                    taxonomy=args.taxonomy, progress=not args.no_progress)
     for key, path in paths.items():
         print(f'{key}: {path}')
     return 0

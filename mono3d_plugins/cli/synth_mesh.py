@@ -11,6 +11,8 @@ import argparse
 import sys
 from typing import List, Optional
 
+from mono3d_plugins.cli.generators import generate_or_usage_error
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line parser of ``mono3d-synth-mesh``."""
@@ -37,13 +39,10 @@ def main(argv: Optional[List[str]] = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        out = generate_mesh_world(args.out, train=args.train, val=args.val, seed=args.seed,
-                                  width=args.width, num_models=args.models,
-                                  min_cars=args.min_cars, max_cars=args.max_cars,
-                                  progress=not args.no_progress)
-    except ValueError as exc:
-        parser.error(str(exc))
+    out = generate_or_usage_error(parser, generate_mesh_world, args.out, train=args.train,
+                                  val=args.val, seed=args.seed, width=args.width,
+                                  num_models=args.models, min_cars=args.min_cars,
+                                  max_cars=args.max_cars, progress=not args.no_progress)
     print(f'{out["root"]}: {len(out["images"])} images, car ids {out["car_ids"].tolist()}')
     return 0
 

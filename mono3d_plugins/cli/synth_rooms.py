@@ -12,6 +12,8 @@ import argparse
 import sys
 from typing import List, Optional
 
+from mono3d_plugins.cli.generators import generate_or_usage_error
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line parser of ``mono3d-synth-rooms``."""
@@ -38,12 +40,10 @@ def main(argv: Optional[List[str]] = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        paths = generate_rooms(args.out, args.rooms, val_rooms=args.val_rooms,
-                               views=args.views, width=args.width, height=args.height,
-                               seed=args.seed, invalid_poses=args.invalid_poses)
-    except ValueError as exc:
-        parser.error(str(exc))
+    paths = generate_or_usage_error(parser, generate_rooms, args.out, args.rooms,
+                                    val_rooms=args.val_rooms, views=args.views, width=args.width,
+                                    height=args.height, seed=args.seed,
+                                    invalid_poses=args.invalid_poses)
     for key, path in paths.items():
         print(f'{key}: {path}')
     return 0
