@@ -13,8 +13,9 @@
 #   (min_radius 2, IPD3D Table II row 2).
 # - Input 320 x 96 (scale 0.26 of the 1242 x 375 camera), batch 8, Adam lr 4e-3 with a
 #   warm-up and a cosine decay over the run, no flip augmentation beyond SMOKE's. Chosen by a
-#   learning curve on the quickstart's world (docs/quickstart/learning_curve.md): 320 x 96
-#   trains at ~1 s per iteration on one loaded core, batch 8 beat batch 4 at equal compute.
+#   learning curve on the quickstart's world
+#   (benchmarks/results/quickstart_learning_curve.md): 320 x 96 trains at ~1 s per iteration
+#   on one loaded core, batch 8 beat batch 4 at equal compute.
 #
 # Data: mono3d-quickstart writes it; or `mono3d-synth --out data/synthetic --cameras kitti`
 # and MONO3D_SYNTH_ROOT (with a trailing '/').

@@ -3,12 +3,14 @@ quickstart's own ``train`` (one torch thread), keep a checkpoint every ``EVERY``
 score each on 20 held-out frames of the training camera (KittiMetric Car 2D / BEV AP40
 moderate, and the quickstart's image-space car matching for the depth ratio).
 
-    OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python docs/quickstart/learning_curve.py \\
+    OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python benchmarks/quickstart_learning_curve.py \\
         OUT FRAMES EPOCHS EVERY WIDTH LR MAX_DISTANCE BATCH
 
-writes OUT/curve.json (the losses and the curve). The runs of learning_curve.md:
+writes OUT/curve.json (the losses and the curve). The runs of
+``benchmarks/results/quickstart_learning_curve.md`` (its json collects the three curves):
 A = ``OUT 240 10 2 320 0.004 35 8``, B = ``... 320 0.004 35 4``, C = ``... 320 0.008 35 4``.
 """
+import argparse
 import json
 import sys
 import time
@@ -21,10 +23,18 @@ from mmengine.runner import Runner
 from mono3d_plugins import synthetic
 from mono3d_plugins.cli import quickstart as qs
 
-out = Path(sys.argv[1])
-frames, epochs, every = int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
-width, lr, max_distance, batch = (int(sys.argv[5]), float(sys.argv[6]), float(sys.argv[7]),
-                                  int(sys.argv[8]))
+parser = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+for name, kind, help_text in [
+        ('out', Path, 'work folder (data, checkpoints, curve.json)'),
+        ('frames', int, 'training frames'), ('epochs', int, 'training epochs'),
+        ('every', int, 'score a checkpoint every this many epochs'),
+        ('width', int, 'input width (px)'), ('lr', float, 'learning rate'),
+        ('max_distance', float, 'farthest object (m)'), ('batch', int, 'batch size')]:
+    parser.add_argument(name, type=kind, help=help_text)
+cli = parser.parse_args()
+out, frames, epochs, every = cli.out, cli.frames, cli.epochs, cli.every
+width, lr, max_distance, batch = cli.width, cli.lr, cli.max_distance, cli.batch
 world = dict(qs.WORLD, distance=(qs.WORLD['distance'][0], max_distance))
 if not (out / 'train/synth_meta.json').exists():
     synthetic.generate(out / 'train', frames=frames, val_frames=0, cameras=['kitti'], seed=0,
