@@ -1,28 +1,16 @@
 """benchmarks/imvoxelgnet_ladder.py: the Table 2 rows are the shipped CPU config with only the
 two modules changed (same data, classes, budget and seed), and they build."""
-import importlib.util
-import sys
-from pathlib import Path
 
 import pytest
 from mmdet3d.registry import MODELS
 from mmengine.config import Config
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.support.benchmarks import load_benchmark
 
 
 @pytest.fixture(scope='module')
 def ladder():
-    # the script imports its sibling ``_results``, as ``python benchmarks/<script>.py`` can
-    sys.path.insert(0, str(ROOT / 'benchmarks'))
-    try:
-        spec = importlib.util.spec_from_file_location(
-            'imvoxelgnet_ladder', ROOT / 'benchmarks' / 'imvoxelgnet_ladder.py')
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(ROOT / 'benchmarks'))
-    return module
+    return load_benchmark('imvoxelgnet_ladder')
 
 
 def test_rows_differ_only_in_the_two_modules(ladder, tmp_path):

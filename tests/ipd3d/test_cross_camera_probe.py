@@ -1,27 +1,14 @@
 """benchmarks/ipd3d_cross_camera.py: every method is scored on one object set per camera (the
 objects all methods and seeds probe), with each method's own count kept (issue 10)."""
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.support.benchmarks import load_benchmark
 
 
 @pytest.fixture(scope='module')
 def probe():
-    # the script imports its siblings, as ``python benchmarks/<script>.py`` can
-    sys.path.insert(0, str(ROOT / 'benchmarks'))
-    try:
-        spec = importlib.util.spec_from_file_location(
-            'ipd3d_cross_camera', ROOT / 'benchmarks' / 'ipd3d_cross_camera.py')
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(ROOT / 'benchmarks'))
-    return module
+    return load_benchmark('ipd3d_cross_camera')
 
 
 def rows(*objects):
