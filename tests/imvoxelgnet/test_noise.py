@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from mono3d_plugins.imvoxelgnet.noise import GaussianImageNoise
+from tests.support.benchmarks import BENCHMARKS, load_benchmark
 
 
 def _grey(n=2):
@@ -34,16 +35,9 @@ def test_noise_is_clipped_single_images_work_and_sigma_zero_is_identity():
 def test_noise_sweep_config_inserts_the_noise_before_packing(tmp_path):
     """benchmarks/imvoxelgnet_noise.py's derived config: the shipped test pipeline with
     GaussianImageNoise(sigma, seed) as the step before Pack3DDetInputs."""
-    import importlib.util
-    from pathlib import Path
-
     from mmengine.config import Config
-    root = Path(__file__).resolve().parents[2]
-    spec = importlib.util.spec_from_file_location('imvoxelgnet_noise',
-                                                  root / 'benchmarks' / 'imvoxelgnet_noise.py')
-    sweep = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(sweep)
-    config = (root / 'projects' / 'ImVoxelGNet' / 'configs'
+    sweep = load_benchmark('imvoxelgnet_noise')
+    config = (BENCHMARKS.parent / 'projects' / 'ImVoxelGNet' / 'configs'
               / 'imvoxelgnet_r18-tiny_1xb2-cpu_synthetic-rooms-mv3d.py')
     shipped = Config.fromfile(str(config)).test_dataloader.dataset.pipeline
     derived = Config.fromfile(str(sweep.noisy_config(str(config), 7.5, 3, tmp_path)))
