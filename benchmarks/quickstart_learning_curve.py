@@ -8,7 +8,8 @@ moderate, and the quickstart's image-space car matching for the depth ratio).
 
 writes OUT/curve.json (the losses and the curve). The runs of
 ``benchmarks/results/quickstart_learning_curve.md`` (its json collects the three curves):
-A = ``OUT 240 10 2 320 0.004 35 8``, B = ``... 320 0.004 35 4``, C = ``... 320 0.008 35 4``.
+A = ``OUT 240 10 2 320 0.004 35 8``, B = ``... 320 0.004 35 4``, C = ``... 320 0.008 35 4``,
+D = ``OUT 320 40 5 320 0.004 35 8``, E = ``OUT 320 40 5 320 0.004 25 8``.
 """
 import argparse
 import json
