@@ -9,7 +9,9 @@ moderate, and the quickstart's image-space car matching for the depth ratio).
 writes OUT/curve.json (the losses and the curve). The runs of
 ``benchmarks/results/quickstart_learning_curve.md`` (its json collects the three curves):
 A = ``OUT 240 10 2 320 0.004 35 8``, B = ``... 320 0.004 35 4``, C = ``... 320 0.008 35 4``,
-D = ``OUT 320 40 5 320 0.004 35 8``, E = ``OUT 320 40 5 320 0.004 25 8``.
+D = ``OUT 320 40 5 320 0.004 35 8``, E = ``OUT 320 40 5 320 0.004 25 8``; the marked-front
+arms F (seed 0, 1) = ``OUT 320 10 10 320 0.004 35 8 --seed S --marked-fronts`` against the
+same without ``--marked-fronts`` (G).
 """
 import argparse
 import json
@@ -33,10 +35,14 @@ for name, kind, help_text in [
         ('width', int, 'input width (px)'), ('lr', float, 'learning rate'),
         ('max_distance', float, 'farthest object (m)'), ('batch', int, 'batch size')]:
     parser.add_argument(name, type=kind, help=help_text)
+parser.add_argument('--seed', type=int, default=0, help='training seed (default 0)')
+parser.add_argument('--marked-fronts', action='store_true',
+                    help="paint the objects' front faces (synthetic.sample_scene's marked_fronts)")
 cli = parser.parse_args()
 out, frames, epochs, every = cli.out, cli.frames, cli.epochs, cli.every
 width, lr, max_distance, batch = cli.width, cli.lr, cli.max_distance, cli.batch
-world = dict(qs.WORLD, distance=(qs.WORLD['distance'][0], max_distance))
+world = dict(qs.WORLD, distance=(qs.WORLD['distance'][0], max_distance),
+             marked_fronts=cli.marked_fronts)
 if not (out / 'train/synth_meta.json').exists():
     synthetic.generate(out / 'train', frames=frames, val_frames=0, cameras=['kitti'], seed=0,
                        progress=False, scene_options=world)
@@ -44,7 +50,7 @@ if not (out / 'train/synth_meta.json').exists():
                        progress=False, scene_options=world)
 args = qs.build_parser().parse_args(['--epochs', str(epochs), '--input-width', str(width),
                                      '--lr', str(lr), '--threads', '1',
-                                     '--frames', str(frames)])
+                                     '--frames', str(frames), '--seed', str(cli.seed)])
 register_all_modules(init_default_scope=True)
 cfg = qs.load_config(args, out / 'train')
 cfg.train_dataloader.batch_size = batch

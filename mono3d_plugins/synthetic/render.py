@@ -12,7 +12,8 @@ What one :func:`render` call draws, in the camera's pixel grid:
 - **Objects**: each box face that faces the camera is clipped against the
   near plane ``z = Z_NEAR`` (so boxes partly behind the camera stay sane),
   projected and filled with ``cv2.fillConvexPoly``, Lambertian-shaded by
-  the fixed :data:`SUN_DIRECTION`. Objects are drawn in painter's order (far
+  the fixed :data:`SUN_DIRECTION` (the front face, the first of :data:`_FACES`, in
+  ``Object3D.front_color`` where set). Objects are drawn in painter's order (far
   to near); every pixel of an object's silhouette takes the depth where its
   ray enters the box (the largest plane depth over the faces turned to the
   camera, which also picks the face, hence the shade, it sees) and passes a
@@ -53,7 +54,8 @@ FOG_DISTANCE = 250.0
 #: "fully visible" / "partly occluded"); larger fractions get level 2.
 OCCLUSION_BINS = (0.1, 0.5)
 
-# Faces as corner-index cycles of Object3D.corners() with local outward normals.
+# Faces as corner-index cycles of Object3D.corners() with local outward normals; the first
+# (normal +x, the heading) is the front.
 _FACES = ((4, 6, 7, 5), (0, 1, 3, 2), (2, 3, 7, 6), (0, 4, 5, 1), (1, 5, 7, 3), (0, 2, 6, 4))
 _FACE_NORMALS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]],
                          dtype=np.float64)
@@ -289,7 +291,9 @@ def render(scene: Scene,
         normals = _FACE_NORMALS @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T
         corners_cam = corners @ rot.T + trans
         faces, raw, inside = [], [], []
-        for face, normal in zip(_FACES if corners_cam[:, 2].max() >= Z_NEAR else (), normals):
+        colors = [obj.color if obj.front_color is None else obj.front_color] + [obj.color] * 5
+        for face, normal, color in zip(_FACES if corners_cam[:, 2].max() >= Z_NEAR else (),
+                                       normals, colors):
             poly = clip_polygon_near(corners_cam[list(face)])
             if len(poly) < 3:
                 continue
@@ -300,7 +304,7 @@ def render(scene: Scene,
                 lit = AMBIENT + (1 - AMBIENT) * max(0.0, float(normal @ SUN_DIRECTION))
                 normal_cam = rot @ normal
                 faces.append((inside[-1], normal_cam, float(normal_cam @ poly[0]),
-                              np.asarray(obj.color) * lit))
+                              np.asarray(color) * lit))
         drawn.append([f for f in faces if len(f[0])])
         extents.append((np.concatenate(raw) if raw else None,
                         np.concatenate(inside) if any(len(p) for p in inside) else None))

@@ -12,7 +12,7 @@ mmdet3d LiDAR-box yaw.
 """
 import math
 from dataclasses import dataclass
-from typing import Dict, Sequence, Tuple
+from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -110,6 +110,8 @@ class Object3D:
         l, h, w: Size (m), ``l`` along the heading.
         yaw: Heading (rad, ego frame, counter-clockwise from +x).
         color: Base colour ``(r, g, b)`` in 0..255 before shading.
+        front_color: Colour of the front face (the one the heading points through);
+            None: the body colour, so the box looks the same at ``yaw`` and ``yaw + pi``.
     """
 
     label: int
@@ -121,6 +123,7 @@ class Object3D:
     w: float
     yaw: float
     color: Tuple[float, float, float]
+    front_color: Optional[Tuple[float, float, float]] = None
 
     def corners(self) -> np.ndarray:
         """(8, 3) float64 corners in the ego frame.
@@ -196,13 +199,20 @@ def _rects_overlap(a: np.ndarray, b: np.ndarray) -> bool:
     return True
 
 
+def front_color(color: Tuple[float, float, float]) -> Tuple[float, float, float]:
+    """The front-face colour of ``marked_fronts`` objects: the body colour blended 60 % of
+    the way to white, so that the front stands out from every other face."""
+    return tuple(float(0.4 * c + 0.6 * 255.0) for c in color)
+
+
 def sample_scene(seed: int,
                  frame: int,
                  taxonomy: str = 'kitti',
                  num_objects: Tuple[int, int] = (15, 40),
                  distance: Tuple[float, float] = (5.0, 60.0),
                  gap: float = 0.3,
-                 max_tries: int = 50) -> Scene:
+                 max_tries: int = 50,
+                 marked_fronts: bool = False) -> Scene:
     """Sample frame ``frame`` of the world seeded by ``seed``.
 
     Objects are placed at a ground distance drawn uniformly from ``distance``
@@ -220,6 +230,10 @@ def sample_scene(seed: int,
         distance: Range of ground distances of box centres from the ego (m).
         gap: Minimum free space between two footprints (m).
         max_tries: Placement attempts per object.
+        marked_fronts: Paint each object's front face in :func:`front_color` of its body
+            colour, so that its heading is visible, not only the heading modulo pi (a box
+            looks the same from the front and the back). The draws (hence the objects'
+            placement, size, yaw and colour) are the same either way.
     """
     _check_seed(seed, frame)
     tax = get_taxonomy(taxonomy)
@@ -241,7 +255,8 @@ def sample_scene(seed: int,
             dist, azim = rng.uniform(*distance), rng.uniform(-math.pi, math.pi)
             yaw = rng.uniform(-math.pi, math.pi)
             obj = Object3D(cls.label, cls.name, dist * math.cos(azim), dist * math.sin(azim),
-                           float(size[0]), float(size[1]), float(size[2]), yaw, color)
+                           float(size[0]), float(size[1]), float(size[2]), yaw, color,
+                           front_color(color) if marked_fronts else None)
             rect = obj.footprint(gap / 2)
             radius = math.hypot(obj.l, obj.w) / 2 + gap / 2
             near = np.flatnonzero(np.hypot(*(np.asarray(centres) - (obj.x, obj.y)).T)

@@ -1,11 +1,13 @@
 """Renderer geometry checked against an independent ray caster and closed forms."""
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from mono3d_plugins.synthetic import CameraSpec, Object3D, render, scene_from_objects
+from mono3d_plugins.synthetic import CameraSpec, Object3D, render, sample_scene, scene_from_objects
 from mono3d_plugins.synthetic.render import OCCLUSION_BINS
+from mono3d_plugins.synthetic.scene import front_color
 
 
 def raycast(scene, camera, rows, cols):
@@ -259,3 +261,41 @@ def test_box_convention_is_the_upstream_kitti_one(upstream_testdata, scenes, sma
     np.testing.assert_allclose(uvz[:, 2], [v.depth for v in views], rtol=1e-5)
     np.testing.assert_allclose(ours.height.numpy(), [scenes[0].objects[v.index].h for v in views],
                                rtol=1e-6)
+
+
+def _turned(obj: Object3D, yaw: float, front=None) -> Object3D:
+    return Object3D(obj.label, obj.name, obj.x, obj.y, obj.l, obj.h, obj.w, yaw, obj.color,
+                    front)
+
+
+def test_marked_fronts_make_the_heading_visible():
+    """A box looks the same at yaw and yaw + pi (the faces' set is the same), so without a
+    marked front only the heading modulo pi is visible; with ``front_color`` the face the
+    heading points through (here towards the camera, at yaw = pi) takes that colour, shaded
+    like the face it replaces, and the two images differ there and nowhere else."""
+    cam = CameraSpec('tiny', 160, 160, 160, 48, 320, 96, 1.5)
+    car = Object3D(0, 'car', 12.0, 0.0, 4.5, 1.6, 1.9, 0.0, (200, 40, 40))
+    away, towards = render(scene_from_objects([car]), cam), render(
+        scene_from_objects([_turned(car, math.pi)]), cam)
+    np.testing.assert_array_equal(away.image, towards.image)
+    front = front_color(car.color)
+    np.testing.assert_allclose(front, (0.4 * 200 + 153, 0.4 * 40 + 153, 0.4 * 40 + 153))
+    marked_away = render(scene_from_objects([_turned(car, 0.0, front)]), cam, return_masks=True)
+    marked_towards = render(scene_from_objects([_turned(car, math.pi, front)]), cam)
+    # facing away, the front is hidden: the image is the unmarked one
+    np.testing.assert_array_equal(marked_away.image, away.image)
+    changed = np.any(marked_towards.image != away.image, axis=2)
+    assert changed.sum() > 100 and (marked_away.mask[changed] == 1).all()  # the car's pixels
+    # the camera-facing face keeps its shade: marked / unmarked = front / body colour (BGR)
+    ratio = (marked_towards.image[changed].astype(float) + 0.5) / (away.image[changed] + 0.5)
+    expected = np.asarray(front)[::-1] / np.asarray(car.color)[::-1]
+    np.testing.assert_allclose(np.median(ratio, axis=0), expected, rtol=0.05)
+
+
+def test_marked_fronts_keep_the_scene_draws():
+    plain = sample_scene(3, 7)
+    marked = sample_scene(3, 7, marked_fronts=True)
+    assert len(plain.objects) == len(marked.objects) > 0
+    for a, b in zip(plain.objects, marked.objects):
+        assert a == dataclasses.replace(b, front_color=None)
+        assert a.front_color is None and b.front_color == front_color(b.color)
