@@ -9,9 +9,8 @@ moderate, and the quickstart's image-space car matching for the depth ratio).
 writes OUT/curve.json (the losses and the curve). The runs of
 ``benchmarks/results/quickstart_learning_curve.md`` (its json collects the three curves):
 A = ``OUT 240 10 2 320 0.004 35 8``, B = ``... 320 0.004 35 4``, C = ``... 320 0.008 35 4``,
-D = ``OUT 320 40 5 320 0.004 35 8``, E = ``OUT 320 40 5 320 0.004 25 8``; the marked-front
-arms F (seed 0, 1) = ``OUT 320 10 10 320 0.004 35 8 --seed S --marked-fronts`` against the
-same without ``--marked-fronts`` (G).
+D = ``OUT 320 40 5 320 0.004 35 8``, E = ``OUT 320 40 5 320 0.004 25 8``,
+H = ``OUT 320 40 5 320 0.004 35 8 --seed 0 --marked-fronts``.
 """
 import argparse
 import json
