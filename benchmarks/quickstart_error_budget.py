@@ -2,7 +2,7 @@
 
 KittiMetric's 2D AP for this model compares the *projected predicted 3D box* with the true 2D
 box at IoU 0.7, so every 3D parameter enters it. For each true car matched in the image to a
-predicted car (the quickstart's ``match_cars`` rule: score >= 0.3, nearest projected centre
+predicted car (the quickstart's ``matched_car_pairs`` rule: score >= 0.3, nearest projected centre
 within half the 2D box diagonal), this script computes the 2D IoU of the projected predicted
 box with the true 2D box, then the same IoU with one group of parameters replaced by its
 true value (yaw; dimensions; depth; the x / y position; the whole centre). The group whose
@@ -61,37 +61,15 @@ def iou_2d(a: np.ndarray, b: np.ndarray) -> float:
     return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
 
 
-def matched_pairs(frames, car: int, score_thr: float):
-    """(predicted box, true box, true 2D box, cam2img) of the cars matched one-to-one in the
-    image, with the rule of :func:`mono3d_plugins.cli.quickstart.match_cars`."""
-    from mono3d_plugins.apis.visualization import project
-    from mono3d_plugins.cli.quickstart import gravity_centres
-    for f in frames:
-        gt_sel = f['gt_labels'] == car
-        pred_sel = (f['pred_labels'] == car) & (f['pred_scores'] >= score_thr)
-        gt, pred, gt_2d = f['gt_boxes'][gt_sel], f['pred_boxes'][pred_sel], f['gt_bboxes'][gt_sel]
-        if not len(gt) or not len(pred):
-            continue
-        gt_uv, _ = project(gravity_centres(gt), f['cam2img'])
-        pred_uv, _ = project(gravity_centres(pred), f['cam2img'])
-        radius = 0.5 * np.hypot(gt_2d[:, 2] - gt_2d[:, 0], gt_2d[:, 3] - gt_2d[:, 1])
-        taken = np.zeros(len(gt), dtype=bool)
-        for p in np.argsort(-f['pred_scores'][pred_sel], kind='stable'):
-            dist = np.linalg.norm(gt_uv - pred_uv[p], axis=1)
-            dist[taken] = np.inf
-            g = int(dist.argmin())
-            if dist[g] < radius[g]:
-                taken[g] = True
-                yield pred[p], gt[g], gt_2d[g], f['cam2img']
-
-
 def error_budget(frames, car: int, score_thr: float, image_hw) -> dict:
     """Share of matched cars at IoU >= 0.7 and median IoU, as predicted and with each group of
     :data:`REPLACED` set to the truth; median yaw (mod pi), depth and dimension errors."""
     ious = {key: [] for key in KEYS}
     yaw_err, depth_err, dims_err = [], [], []
     n_true = int(sum((f['gt_labels'] == car).sum() for f in frames))
-    for pred, gt, gt_2d, cam2img in matched_pairs(frames, car, score_thr):
+    from mono3d_plugins.cli.quickstart import matched_car_pairs
+    for frame, pred, gt, gt_2d in matched_car_pairs(frames, car, score_thr):
+        cam2img = frame['cam2img']
         ious['predicted'].append(iou_2d(projected_box(pred, cam2img, image_hw), gt_2d))
         for key, idx in REPLACED.items():
             box = pred.copy()

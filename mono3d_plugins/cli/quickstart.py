@@ -228,22 +228,21 @@ def gravity_centres(boxes: np.ndarray) -> np.ndarray:
     return boxes[:, :3] - np.array([0.0, 0.5, 0.0]) * boxes[:, 4:5]
 
 
-def match_cars(frames: List[dict], car: int, score_thr: float) -> np.ndarray:
-    """``(z_gt, z_pred)`` (gravity-centre depths) of true cars matched one-to-one to predicted
-    cars (score >= ``score_thr``) in the image: by descending score, each prediction takes the
-    unmatched true car whose projected centre is nearest to its own, if nearer than half that
-    car's 2D box diagonal. Image-space matching keeps cars whose depth is badly wrong."""
+def matched_car_pairs(frames: List[dict], car: int, score_thr: float):
+    """Yield ``(frame, pred_box, gt_box, gt_bbox_2d)`` for true cars matched one-to-one to
+    predicted cars (score >= ``score_thr``) in the image: by descending score, each prediction
+    takes the unmatched true car whose projected centre is nearest to its own, if nearer than
+    half that car's 2D box diagonal. Image-space matching keeps cars whose depth is badly
+    wrong."""
     from mono3d_plugins.apis.visualization import project
-    rows = []
     for f in frames:
         gt_sel = f['gt_labels'] == car
         pred_sel = (f['pred_labels'] == car) & (f['pred_scores'] >= score_thr)
         gt, pred = f['gt_boxes'][gt_sel], f['pred_boxes'][pred_sel]
         if not len(gt) or not len(pred):
             continue
-        gt_c, pred_c = gravity_centres(gt), gravity_centres(pred)
-        gt_uv, _ = project(gt_c, f['cam2img'])
-        pred_uv, _ = project(pred_c, f['cam2img'])
+        gt_uv, _ = project(gravity_centres(gt), f['cam2img'])
+        pred_uv, _ = project(gravity_centres(pred), f['cam2img'])
         boxes2d = f['gt_bboxes'][gt_sel]
         radius = 0.5 * np.hypot(boxes2d[:, 2] - boxes2d[:, 0], boxes2d[:, 3] - boxes2d[:, 1])
         taken = np.zeros(len(gt), dtype=bool)
@@ -253,7 +252,14 @@ def match_cars(frames: List[dict], car: int, score_thr: float) -> np.ndarray:
             g = int(dist.argmin())
             if dist[g] < radius[g]:
                 taken[g] = True
-                rows.append((gt_c[g, 2], pred_c[p, 2]))
+                yield f, pred[p], gt[g], boxes2d[g]
+
+
+def match_cars(frames: List[dict], car: int, score_thr: float) -> np.ndarray:
+    """``(z_gt, z_pred)`` (gravity-centre depths) of the cars :func:`matched_car_pairs`
+    matches."""
+    rows = [(gravity_centres(gt[None])[0, 2], gravity_centres(pred[None])[0, 2])
+            for _, pred, gt, _ in matched_car_pairs(frames, car, score_thr)]
     return np.asarray(rows, dtype=np.float64).reshape(-1, 2)
 
 
