@@ -212,12 +212,15 @@ def sample_scene(seed: int,
                  distance: Tuple[float, float] = (5.0, 60.0),
                  gap: float = 0.3,
                  max_tries: int = 50,
-                 marked_fronts: bool = False) -> Scene:
+                 marked_fronts: bool = False,
+                 heading_spread: Optional[float] = None,
+                 azimuth: Tuple[float, float] = (-math.pi, math.pi)) -> Scene:
     """Sample frame ``frame`` of the world seeded by ``seed``.
 
     Objects are placed at a ground distance drawn uniformly from ``distance``
-    and an azimuth drawn uniformly all around the ego, with uniform random
-    yaw and class-typical sizes. A candidate whose footprint (grown by
+    and an azimuth drawn uniformly from ``azimuth`` (default all around the ego),
+    with uniform random yaw (or road-aligned, ``heading_spread``) and class-typical
+    sizes. A candidate whose footprint (grown by
     ``gap / 2``) overlaps an earlier one or the ego's footprint is redrawn up
     to ``max_tries`` times and then dropped, so a scene may hold fewer than
     the drawn number of objects.
@@ -228,14 +231,29 @@ def sample_scene(seed: int,
         taxonomy: ``'kitti'`` or ``'nuscenes'`` (see :data:`TAXONOMIES`).
         num_objects: Inclusive range of the number of objects drawn.
         distance: Range of ground distances of box centres from the ego (m).
+        azimuth: Range of the box centres' azimuths (rad, ego frame, counter-clockwise from
+            the ego's heading +x); e.g. ``(-0.7, 0.7)`` keeps the objects in front, within
+            a forward camera's field of view.
         gap: Minimum free space between two footprints (m).
         max_tries: Placement attempts per object.
         marked_fronts: Paint each object's front face in :func:`front_color` of its body
             colour, so that its heading is visible, not only the heading modulo pi (a box
             looks the same from the front and the back). The draws (hence the objects'
             placement, size, yaw and colour) are the same either way.
+        heading_spread: ``None`` (default): the yaw is uniform over the circle. A number
+            ``s`` in ``[0, pi/2]``: road-aligned traffic, as in driving datasets where most
+            cars follow the road: every object heads along the ego's x axis, forwards or
+            backwards with equal odds, turned by at most ``s`` rad. The yaw is a function of
+            the same uniform draw ``u`` (``0`` or ``pi`` by the sign of ``u``, turned by
+            ``s (2 (u mod pi) / pi - 1)``), so the scene differs from the default one only in
+            the yaws and where a turned footprint changes which placement tries succeed.
     """
     _check_seed(seed, frame)
+    if heading_spread is not None and not 0.0 <= heading_spread <= math.pi / 2:
+        raise ValueError(f'heading_spread must be None or within [0, pi/2] rad, got '
+                         f'{heading_spread!r}')
+    if not -math.pi <= azimuth[0] < azimuth[1] <= math.pi:
+        raise ValueError(f'azimuth must be a range (low, high) within [-pi, pi], got {azimuth!r}')
     tax = get_taxonomy(taxonomy)
     rng = np.random.default_rng([int(seed), int(frame)])
     freq = np.array([c.frequency for c in tax.classes])
@@ -252,8 +270,11 @@ def sample_scene(seed: int,
         tint = rng.uniform(0.75, 1.15) * rng.uniform(0.9, 1.1, size=3)
         color = tuple(float(v) for v in np.clip(np.asarray(cls.color) * tint, 0, 255))
         for _try in range(max_tries):
-            dist, azim = rng.uniform(*distance), rng.uniform(-math.pi, math.pi)
+            dist, azim = rng.uniform(*distance), rng.uniform(*azimuth)
             yaw = rng.uniform(-math.pi, math.pi)
+            if heading_spread is not None:
+                yaw = math.remainder((0.0 if yaw >= 0 else math.pi) + heading_spread * (
+                    2 * (yaw % math.pi) / math.pi - 1), 2 * math.pi)
             obj = Object3D(cls.label, cls.name, dist * math.cos(azim), dist * math.sin(azim),
                            float(size[0]), float(size[1]), float(size[2]), yaw, color,
                            front_color(color) if marked_fronts else None)

@@ -47,3 +47,46 @@ def test_unknown_taxonomy_and_bad_seed():
         sample_scene(0, 0, 'waymo')
     with pytest.raises(ValueError, match='seed'):
         sample_scene(-1, 0)
+
+
+def test_heading_spread_draws_road_aligned_traffic():
+    """``heading_spread=s``: yaws within ``s`` of 0 or pi, both ways, filling [-s, s]; the
+    objects themselves are mostly the default scene's (only the yaw draw is remapped)."""
+    spread, turns, ways, kept, total = 0.3, [], set(), 0, 0
+    for frame in range(20):
+        default = sample_scene(2, frame).objects
+        road = sample_scene(2, frame, heading_spread=spread).objects
+        for obj in road:
+            assert -math.pi <= obj.yaw <= math.pi
+            turn = math.remainder(obj.yaw, math.pi)   # offset from the nearer of 0 / pi
+            assert abs(turn) <= spread + 1e-12
+            turns.append(turn)
+            ways.add(abs(obj.yaw) > math.pi / 2)
+        same = {(o.x, o.y, o.l, o.color) for o in default}
+        kept += sum((o.x, o.y, o.l, o.color) in same for o in road)
+        total += len(road)
+    assert ways == {True, False}
+    assert min(turns) < -0.8 * spread and max(turns) > 0.8 * spread
+    assert kept / total > 0.7
+    assert {o.yaw for o in sample_scene(2, 0, heading_spread=0.0).objects} <= {0.0, math.pi}
+
+
+@pytest.mark.parametrize('spread', [-0.1, 2.0, float('nan')])
+def test_heading_spread_outside_a_quarter_turn_is_refused(spread):
+    with pytest.raises(ValueError, match='heading_spread'):
+        sample_scene(0, 0, heading_spread=spread)
+
+
+def test_azimuth_keeps_the_objects_in_the_sector_and_defaults_to_all_around():
+    sector = (-0.7, 0.7)
+    azimuths = [math.atan2(o.y, o.x) for f in range(10)
+                for o in sample_scene(5, f, azimuth=sector).objects]
+    assert len(azimuths) >= 100
+    assert sector[0] <= min(azimuths) < -0.6 and 0.6 < max(azimuths) <= sector[1]
+    assert sample_scene(5, 1, azimuth=(-math.pi, math.pi)) == sample_scene(5, 1)
+
+
+@pytest.mark.parametrize('azimuth', [(0.5, 0.5), (1.0, -1.0), (-4.0, 0.0), (0.0, float('nan'))])
+def test_an_empty_or_out_of_circle_azimuth_range_is_refused(azimuth):
+    with pytest.raises(ValueError, match='azimuth'):
+        sample_scene(0, 0, azimuth=azimuth)
