@@ -12,6 +12,14 @@ each as an option:
 - **Positive sample selection** (Table II, row 2): the Gaussian radius of the
   GT heatmap is ``max(min_radius, int(gaussian_radius_scale * r_CenterNet))``;
   the defaults ``1.0 / 0`` are upstream's ``max(0, int(r_CenterNet))``.
+- **Direct orientation loss** (``loss_ori``; not in SMOKE or IPD3D, off by default): a loss
+  between each object's L2-normalised orientation channels ``(s, c)`` and the encoding of
+  its true observation angle ``alpha = yaw - atan(x / z)`` that upstream's
+  ``SMOKECoder._decode_orientation`` (``alpha = atan2(s, c) - pi / 2``) maps back to the
+  true yaw, ``(cos alpha, -sin alpha)``, averaged over the objects. SMOKE supervises the
+  orientation only through the corner L1 of ``B_i^ori``; on the CPU quickstart that does
+  not learn the yaw within a few hundred iterations and this term does
+  (``benchmarks/results/quickstart_orientation_loss.md``).
 - **Multi-group refinement** (Table II, row 4; CBGS [24]): ``class_groups``
   splits the classes into groups, each with its own 1x1 classification conv
   (its classes' heatmap channels) and 1x1 regression conv (8 SMOKE channels, +1
@@ -109,6 +117,26 @@ SMOKE_HEAD_DEFAULTS = dict(
 _DISENTANGLED = ('dim', 'loc', 'ori')  # upstream's order of summation
 
 
+def orientation_target(gt_yaws: Tensor, gt_locations: Tensor) -> Tensor:
+    """The ``(s, c)`` that ``SMOKECoder._decode_orientation`` decodes to the true yaw.
+
+    The decoder reads ``alpha = atan2(s, c) - pi / 2`` and returns
+    ``yaw = alpha + atan(x / z)``, so the unit vector of the true observation angle
+    ``alpha = yaw - atan(x / z)`` is ``(cos alpha, -sin alpha)``.
+
+    Args:
+        gt_yaws (Tensor): true yaws (N,) or (N, 1), camera frame (rad).
+        gt_locations (Tensor): the objects' locations (N, 3), camera frame; only ``x / z``
+            enters (the ray's azimuth, as in the decoder).
+
+    Returns:
+        Tensor: (N, 2) unit vectors ``(s, c)``.
+    """
+    rays = torch.atan(gt_locations[:, 0] / (gt_locations[:, 2] + 1e-7))
+    alphas = gt_yaws.reshape(-1) - rays
+    return torch.stack([alphas.cos(), -alphas.sin()], dim=1)
+
+
 def resolve_class_groups(class_groups: Optional[Sequence[Sequence[str]]],
                          class_names: Optional[Sequence[str]],
                          num_classes: int) -> List[List[int]]:
@@ -194,6 +222,11 @@ class IPD3DHead(SMOKEMono3DHead):
         loss_orc (dict, optional): the ORC loss config; None means
             ``dict(type='ORCLoss')`` (``normalize='image'``, ``eps=1e-6``,
             ``loss_weight=1.0``).
+        loss_ori (dict, optional): direct orientation loss config (e.g.
+            ``dict(type='mmdet.L1Loss', loss_weight=1.0)``) on the normalised ``(s, c)``
+            channels against ``(cos alpha, -sin alpha)``, summed over the two channels and
+            averaged over the objects; reported as ``loss_ori``. Default None (off, as
+            SMOKE and IPD3D).
         gaussian_radius_scale (float): multiplies the CenterNet Gaussian radius
             (min IoU 0.7) of the GT heatmap. Default 1.0 (upstream).
         min_radius (int): lower bound of the radius. Default 0 (upstream).
@@ -212,6 +245,7 @@ class IPD3DHead(SMOKEMono3DHead):
                  use_orc: bool = True,
                  orc_score: bool = True,
                  loss_orc: OptConfigType = None,
+                 loss_ori: OptConfigType = None,
                  gaussian_radius_scale: float = 1.0,
                  min_radius: int = 0,
                  **kwargs) -> None:
@@ -235,6 +269,7 @@ class IPD3DHead(SMOKEMono3DHead):
         self.use_orc = use_orc
         self.orc_score = orc_score
         self.loss_orc = MODELS.build(loss_orc or dict(type='ORCLoss')) if use_orc else None
+        self.loss_ori = MODELS.build(loss_ori) if loss_ori is not None else None
         self.gaussian_radius_scale = float(gaussian_radius_scale)
         self.min_radius = int(min_radius)
         self.test_cfg = resolve_topk_alias(self.test_cfg)
@@ -339,7 +374,8 @@ class IPD3DHead(SMOKEMono3DHead):
 
         Returns:
             dict: ``ori`` / ``dim`` / ``loc``: boxes (N, 7) with only that group of
-            parameters predicted; with ORC also ``orc``: logits ``o`` (N,).
+            parameters predicted; ``ori_vector``: the normalised ``(s, c)`` (N, 2); with
+            ORC also ``orc``: logits ``o`` (N,).
         """
         width = pred_reg.shape[3]
         cam2imgs, trans_mats = self._cam_matrices(batch_img_metas, gt_locations)
@@ -353,7 +389,8 @@ class IPD3DHead(SMOKEMono3DHead):
         encode = self.bbox_coder.encode
         preds = dict(ori=encode(gt_locations, gt_dimensions, orientations, batch_img_metas),
                      dim=encode(gt_locations, dimensions, gt_orientations, batch_img_metas),
-                     loc=encode(locations, gt_dimensions, gt_orientations, batch_img_metas))
+                     loc=encode(locations, gt_dimensions, gt_orientations, batch_img_metas),
+                     ori_vector=regression[indices][:, self.ori_channel])
         if self.use_orc:
             preds['orc'] = regression[indices, ORC_CHANNEL]
         return preds
@@ -386,14 +423,18 @@ class IPD3DHead(SMOKEMono3DHead):
         Returns:
             dict: ``loss_cls`` (summed over groups) and ``loss_bbox``: upstream's
             summed corner L1 of the three disentangled boxes, or with ORC
-            ``sum_g ORCLoss(o, r, image)`` over each group's objects. A batch
-            without objects gives zero regression loss (upstream raises).
+            ``sum_g ORCLoss(o, r, image)`` over each group's objects; with ``loss_ori``
+            also ``loss_ori``. A batch without objects gives zero regression losses
+            (upstream raises).
         """
         assert len(cls_scores) == len(bbox_preds) == 1
         heatmap, pred_reg = cls_scores[0], bbox_preds[0]
         if sum(len(inst.labels_3d) for inst in batch_gt_instances_3d) == 0:
-            return dict(loss_cls=self._loss_heatmap(heatmap, torch.zeros_like(heatmap)),
-                        loss_bbox=pred_reg.sum() * 0)
+            losses = dict(loss_cls=self._loss_heatmap(heatmap, torch.zeros_like(heatmap)),
+                          loss_bbox=pred_reg.sum() * 0)
+            if self.loss_ori is not None:
+                losses['loss_ori'] = pred_reg.sum() * 0
+            return losses
         heatmap_target, _, targets = self.get_targets(
             batch_gt_instances_3d, batch_gt_instances, heatmap.shape, batch_img_metas)
         preds = self.get_predictions(
@@ -419,7 +460,13 @@ class IPD3DHead(SMOKEMono3DHead):
             loss_bbox = sum(self.loss_orc(conf[groups == g], residual[groups == g],
                                           image_ids[groups == g])
                             for g in range(len(self.class_groups)))
-        return dict(loss_cls=self._loss_heatmap(heatmap, heatmap_target), loss_bbox=loss_bbox)
+        losses = dict(loss_cls=self._loss_heatmap(heatmap, heatmap_target), loss_bbox=loss_bbox)
+        if self.loss_ori is not None:
+            target = orientation_target(targets['gt_yaws'], gt_locations=targets['gt_locs'][
+                targets['indices']])
+            losses['loss_ori'] = self.loss_ori(preds['ori_vector'][reg_inds], target[reg_inds],
+                                               avg_factor=max(1, int(reg_inds.sum())))
+        return losses
 
     # --------------------------------------------------------------- inference
     def _decode_heatmap(self,
