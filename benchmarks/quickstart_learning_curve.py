@@ -10,7 +10,11 @@ writes OUT/curve.json (the losses and the curve). The runs of
 ``benchmarks/results/quickstart_learning_curve.md`` (its json collects the three curves):
 A = ``OUT 240 10 2 320 0.004 35 8``, B = ``... 320 0.004 35 4``, C = ``... 320 0.008 35 4``,
 D = ``OUT 320 40 5 320 0.004 35 8``, E = ``OUT 320 40 5 320 0.004 25 8``,
-H = ``OUT 320 40 5 320 0.004 35 8 --seed 0 --marked-fronts``.
+H = ``OUT 320 40 5 320 0.004 35 8 --seed 0 --marked-fronts``,
+R = ``OUT 320 20 5 320 0.004 35 8 --seed 0 --heading-spread=0.26``,
+S = ``... --heading-spread=0.26 --azimuth 0.7 --num-objects 8 16``,
+T = ``... --azimuth 0.7 --num-objects 8 16``; the arms of
+``benchmarks/quickstart_orientation_loss.py`` are runs of this script (``--loss-ori``).
 """
 import argparse
 import json
@@ -37,11 +41,25 @@ for name, kind, help_text in [
 parser.add_argument('--seed', type=int, default=0, help='training seed (default 0)')
 parser.add_argument('--marked-fronts', action='store_true',
                     help="paint the objects' front faces (synthetic.sample_scene's marked_fronts)")
+parser.add_argument('--heading-spread', type=float, default=None,
+                    help="road-aligned traffic turned by at most this many rad "
+                         "(synthetic.sample_scene's heading_spread; default: uniform yaw)")
+parser.add_argument('--azimuth', type=float, default=None,
+                    help="objects within this many rad of the ego's heading "
+                         "(synthetic.sample_scene's azimuth; default: all around)")
+parser.add_argument('--num-objects', type=int, nargs=2, default=None,
+                    help='range of objects per scene (default: the quickstart WORLD)')
+parser.add_argument('--loss-ori', type=float, default=None, metavar='WEIGHT',
+                    help="add IPD3DHead's direct orientation loss (L1) with this weight")
 cli = parser.parse_args()
 out, frames, epochs, every = cli.out, cli.frames, cli.epochs, cli.every
 width, lr, max_distance, batch = cli.width, cli.lr, cli.max_distance, cli.batch
 world = dict(qs.WORLD, distance=(qs.WORLD['distance'][0], max_distance),
-             marked_fronts=cli.marked_fronts)
+             marked_fronts=cli.marked_fronts, heading_spread=cli.heading_spread)
+if cli.azimuth is not None:
+    world['azimuth'] = (-cli.azimuth, cli.azimuth)
+if cli.num_objects is not None:
+    world['num_objects'] = tuple(cli.num_objects)
 if not (out / 'train/synth_meta.json').exists():
     synthetic.generate(out / 'train', frames=frames, val_frames=0, cameras=['kitti'], seed=0,
                        progress=False, scene_options=world)
@@ -53,6 +71,8 @@ args = qs.build_parser().parse_args(['--epochs', str(epochs), '--input-width', s
 register_all_modules(init_default_scope=True)
 cfg = qs.load_config(args, out / 'train')
 cfg.train_dataloader.batch_size = batch
+if cli.loss_ori is not None:
+    cfg.model.bbox_head.loss_ori = dict(type='mmdet.L1Loss', loss_weight=cli.loss_ori)
 from_cfg = Runner.from_cfg.__func__
 
 

@@ -24,8 +24,9 @@ def test_quickstart_smoke_memorises_its_frames(tmp_path):
 def test_quickstart_ipd3d_memorises_its_frames(tmp_path):
     scores, losses = overfit(tmp_path, IPD3D_CONFIG, 'kitti', img_scale=(320, 96),
                              iterations=150)
-    # measured (world seed 0, 150 iterations): loss 6.20 -> 1.03; 2D AP40 Car / Pedestrian /
-    # Cyclist 86.4 / 100 / 100 (mean 95.5), matched 0.93, median depth ratio 0.999 (100
-    # iterations: Car 81.8, mean 93.9, loss 6.20 -> 1.05, too near the 0.2 x start floor);
-    # with lr = 0: loss 6.20 -> 6.20, AP40 0, matched 0
+    # measured (world seed 0, 150 iterations, with the config's loss_ori): 2 torch threads:
+    # loss 7.58 -> 1.27; 2D AP40 Car / Pedestrian / Cyclist 74.7 / 100 / 100 (mean 91.6),
+    # matched 0.87, median depth ratio 1.002; 1 thread: loss 7.58 -> 1.42, Car 64.7 (mean
+    # 88.2), matched 0.87 (200 iterations, 2 threads: Car 55.0, matched 0.80, loss -> 1.26);
+    # with lr = 0: loss 7.58 -> 7.58, AP40 0, matched 0
     assert_memorised(scores, losses, min_ap40=80, min_matched=0.8)

@@ -1,0 +1,121 @@
+"""Does IPD3DHead's direct orientation loss (``loss_ori``) let the quickstart learn the yaw?
+
+Two arms that differ in one thing only, on the same worlds, budget and seeds: the quickstart's
+IPD3D config as it was (SMOKE's corner loss + ORC supervise the orientation), and the same with
+``loss_ori=dict(type='mmdet.L1Loss', loss_weight=WEIGHT)``. Each arm and seed is one run of
+``benchmarks/quickstart_learning_curve.py`` (320 training frames, ``EPOCHS`` epochs of batch 8,
+lr 4e-3, 320 x 96, one torch thread, 20 held-out frames); the final checkpoint is then scored by
+``benchmarks/quickstart_error_budget.py`` (median yaw error mod pi, share of matched cars whose
+projected box reaches IoU 0.7).
+
+    python benchmarks/quickstart_orientation_loss.py OUT --seeds 0 1 --epochs 20 \\
+        --results benchmarks/results/quickstart_orientation_loss
+
+Runs whose ``OUT/<arm>_seed<S>/curve.json`` exists are reused (not retrained); ``--jobs`` runs
+that many trainings side by side.
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ARMS = ('corner_loss', 'loss_ori')
+
+
+def parse_args(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('out', type=Path, help='work folder (one sub-folder per arm and seed)')
+    parser.add_argument('--seeds', type=int, nargs='+', default=[0, 1])
+    parser.add_argument('--epochs', type=int, default=20, help='epochs of 40 iterations (20)')
+    parser.add_argument('--weight', type=float, default=1.0, help='loss_ori weight (1.0)')
+    parser.add_argument('--jobs', type=int, default=2, help='trainings side by side (2)')
+    parser.add_argument('--results', type=Path, required=True,
+                        help='write RESULTS.json and RESULTS.md')
+    return parser.parse_args(argv)
+
+
+def run_dir(out: Path, arm: str, seed: int) -> Path:
+    return out / f'{arm}_seed{seed}'
+
+
+def train_command(args, arm: str, seed: int) -> list:
+    every = max(1, args.epochs // 4)
+    cmd = [sys.executable, str(HERE / 'quickstart_learning_curve.py'),
+           str(run_dir(args.out, arm, seed)), '320', str(args.epochs), str(every), '320',
+           '0.004', '35', '8', '--seed', str(seed)]
+    return cmd + (['--loss-ori', str(args.weight)] if arm == 'loss_ori' else [])
+
+
+def run_all(commands: list, jobs: int) -> None:
+    env = dict(os.environ, OMP_NUM_THREADS='1')
+    running = []
+    for cmd, log in commands:
+        while len(running) >= jobs:
+            running.pop(0).wait()
+        running.append(subprocess.Popen(cmd, env=env, stdout=open(log, 'w'),
+                                        stderr=subprocess.STDOUT))
+    for proc in running:
+        proc.wait()
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    runs = [(arm, seed) for seed in args.seeds for arm in ARMS]
+    todo = [(train_command(args, arm, seed), args.out / f'{arm}_seed{seed}.log')
+            for arm, seed in runs if not (run_dir(args.out, arm, seed) / 'curve.json').exists()]
+    run_all(todo, args.jobs)
+    budget = []
+    for arm, seed in runs:
+        folder = run_dir(args.out, arm, seed)
+        if not (folder / 'error_budget.json').exists():
+            budget.append(([sys.executable, str(HERE / 'quickstart_error_budget.py'), str(folder),
+                            str(folder / f'work/epoch_{args.epochs}.pth'),
+                            '--results', str(folder / 'error_budget')],
+                           folder / 'error_budget.log'))
+    run_all(budget, args.jobs)
+
+    rows = []
+    for arm, seed in runs:
+        folder = run_dir(args.out, arm, seed)
+        curve = json.loads((folder / 'curve.json').read_text())
+        held = json.loads((folder / 'error_budget.json').read_text())['results']['held-out']
+        final = curve['curve'][-1]
+        rows.append(dict(arm=arm, seed=seed, argv=curve['argv'], train_s=curve['train_s'],
+                         curve=curve['curve'], final=final, held_out_budget=held))
+    lines = ['# Quickstart: direct orientation loss vs. the corner loss alone', '',
+             f'Held-out frames of the training camera (20 frames, '
+             f'{rows[0]["held_out_budget"]["true_cars"]} true cars); '
+             f'{args.epochs} epochs = {args.epochs * 40} iterations of batch 8, one torch '
+             'thread. Arms differ only in `loss_ori` (weight '
+             f'{args.weight}); same worlds, seeds and budget. Matched cars: score >= 0.3.', '',
+             '| arm | seed | Car 2D AP40 (moderate) by iteration | final Car 2D AP40 | matched '
+             '| median depth ratio | median yaw err mod pi (rad) | matched cars at IoU >= 0.7 '
+             '(predicted / true yaw) | train s |',
+             '|---|---|---|---|---|---|---|---|---|']
+    for r in rows:
+        b, f = r['held_out_budget'], r['final']
+        by_iter = ', '.join(f'{c["iters"]}: {c["car_2d_ap40"]:.1f}' for c in r['curve'])
+        ratio = '-' if f['median_ratio'] is None else f'{f["median_ratio"]:.3f}'
+        lines.append(
+            f'| {r["arm"]} | {r["seed"]} | {by_iter} | {f["car_2d_ap40"]:.1f} | '
+            f'{f["matched"]} | {ratio} | {b["median_yaw_err_mod_pi"]:.2f} | '
+            f'{b["iou"]["predicted"]["share_at_0p7"]:.2f} / '
+            f'{b["iou"]["true yaw"]["share_at_0p7"]:.2f} | {r["train_s"]:.0f} |')
+    command = 'python benchmarks/quickstart_orientation_loss.py ' + ' '.join(
+        sys.argv[1:] if argv is None else argv)
+    lines += ['', f'Command: `{command}` (per-run commands: `argv` in the json).']
+    args.results.parent.mkdir(parents=True, exist_ok=True)
+    with open(f'{args.results}.json', 'w') as f:
+        json.dump(dict(command=command, rows=rows), f, indent=1)
+    with open(f'{args.results}.md', 'w') as f:
+        f.write('\n'.join(lines) + '\n')
+    print('\n'.join(lines))
+
+
+if __name__ == '__main__':
+    main()
