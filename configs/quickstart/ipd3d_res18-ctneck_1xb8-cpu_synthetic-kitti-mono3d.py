@@ -17,12 +17,12 @@
 #   (every car drawn end-on) and the projected boxes miss IoU 0.7. Measured, two seeds, 800
 #   iterations, same worlds (benchmarks/results/quickstart_orientation_loss.md): Car 2D AP40
 #   3.0 / 5.0 without, 28.6 / 25.4 with it.
-# - Input 320 x 96 (scale 0.26 of the 1242 x 375 camera), batch 8, 25 epochs of the 320
-#   frames (1000 iterations), Adam lr 4e-3 with a warm-up and a cosine decay over the run, no
+# - Input 320 x 96 (scale 0.26 of the 1242 x 375 camera), batch 8, 20 epochs of the 320
+#   frames (800 iterations), Adam lr 4e-3 with a warm-up and a cosine decay over the run, no
 #   flip augmentation beyond SMOKE's. Input, batch and lr were chosen by a learning curve
 #   on the quickstart's world (benchmarks/results/quickstart_learning_curve.md: batch 8 beat
-#   batch 4 at equal compute); 1000 iterations keep `make quickstart` within its 10-minute
-#   budget on 2 idle cores (800 iterations, measured on a clean clone: 367 s wall).
+#   batch 4 at equal compute); 800 iterations are what the quickstart's 10-minute budget
+#   holds on 2 idle cores (~2 iterations per second).
 #
 # Data: mono3d-quickstart writes it; or `mono3d-synth --out data/synthetic --cameras kitti`
 # and MONO3D_SYNTH_ROOT (with a trailing '/').
@@ -105,7 +105,7 @@ val_evaluator = [
 ]
 test_evaluator = val_evaluator
 
-max_epochs = 25
+max_epochs = 20
 train_cfg = dict(type='EpochBasedTrainLoop', max_epochs=max_epochs, val_interval=max_epochs)
 val_cfg = dict(type='ValLoop')
 test_cfg = dict(type='TestLoop')

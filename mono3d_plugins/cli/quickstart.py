@@ -66,8 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--frames', type=int, default=320, help='training frames (default 320)')
     parser.add_argument('--val-frames', type=int, default=60,
                         help='held-out frames per camera (default 60)')
-    parser.add_argument('--epochs', type=int, default=25,
-                        help='training epochs (default 25: 1000 iterations of batch 8)')
+    parser.add_argument('--epochs', type=int, default=20,
+                        help='training epochs (default 20: 800 iterations of batch 8)')
     parser.add_argument('--seed', type=int, default=0,
                         help='seed of the world and of the training (default 0)')
     parser.add_argument('--max-distance', type=float, default=WORLD['distance'][1],
