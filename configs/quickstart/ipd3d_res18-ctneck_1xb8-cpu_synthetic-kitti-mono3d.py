@@ -13,8 +13,8 @@
 #   (min_radius 2, IPD3D Table II row 2).
 # - Orientation: IPD3DHead's direct orientation loss (loss_ori, L1 on the normalised (sin, cos)
 #   against the encoding of the true observation angle, weight 1), which neither SMOKE nor IPD3D
-#   has: with SMOKE's corner loss alone the orientation output stays near its initial value
-#   (every car drawn end-on) and the projected boxes miss IoU 0.7. Measured, two seeds, 800
+#   has: with SMOKE's corner loss alone the yaw is not learnt and the projected boxes miss
+#   IoU 0.7 (benchmarks/results/quickstart_error_budget.md). Measured, two seeds, 800
 #   iterations, same worlds (benchmarks/results/quickstart_orientation_loss.md): Car 2D AP40
 #   3.0 / 5.0 without, 28.6 / 25.4 with it.
 # - Input 320 x 96 (scale 0.26 of the 1242 x 375 camera), batch 8, 20 epochs of the 320

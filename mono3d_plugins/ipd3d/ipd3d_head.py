@@ -18,8 +18,8 @@ each as an option:
   ``SMOKECoder._decode_orientation`` (``alpha = atan2(s, c) - pi / 2``) maps back to the
   true yaw, ``(cos alpha, -sin alpha)``, averaged over the objects. SMOKE supervises the
   orientation only through the corner L1 of ``B_i^ori``; in the CPU quickstart's 800
-  iterations that leaves the orientation output at its initial value, and this term lifts
-  Car 2D AP40 about ninefold (two seeds, ``benchmarks/results/quickstart_orientation_loss.md``).
+  iterations that does not learn the yaw, and adding this term lifts Car 2D AP40 about
+  sevenfold (two seeds, ``benchmarks/results/quickstart_orientation_loss.md``).
 - **Multi-group refinement** (Table II, row 4; CBGS [24]): ``class_groups``
   splits the classes into groups, each with its own 1x1 classification conv
   (its classes' heatmap channels) and 1x1 regression conv (8 SMOKE channels, +1
