@@ -16,7 +16,8 @@
 #   has: with SMOKE's corner loss alone the yaw is not learnt and the projected boxes miss
 #   IoU 0.7 (benchmarks/results/quickstart_error_budget.md). Measured, two seeds, 800
 #   iterations, same worlds (benchmarks/results/quickstart_orientation_loss.md): Car 2D AP40
-#   3.0 / 5.0 without, 28.6 / 25.4 with it.
+#   3.0 / 5.0 without, 28.6 / 25.4 with it (weight 3: 18.2 / 16.4,
+#   benchmarks/results/quickstart_orientation_loss_weight3.md).
 # - Input 320 x 96 (scale 0.26 of the 1242 x 375 camera), batch 8, 20 epochs of the 320
 #   frames (800 iterations), Adam lr 4e-3 with a warm-up and a cosine decay over the run, no
 #   flip augmentation beyond SMOKE's. Input, batch and lr were chosen by a learning curve
