@@ -19,12 +19,11 @@ relative dimensions.
 ``--train-frames`` training frames (to tell learning from generalisation).
 """
 import argparse
-import json
 import pickle
-import sys
 from pathlib import Path
 
 import numpy as np
+from _results import command_line, write_results
 
 KEYS = ('predicted', 'true yaw', 'true dimensions', 'true depth', 'true x, y', 'true centre')
 REPLACED = {'true yaw': [6], 'true dimensions': [3, 4, 5], 'true depth': [2],
@@ -120,8 +119,7 @@ def main(argv=None):
         results[split] = dict(
             frames=len(frames), car_2d_ap40=metrics.get(qs.AP_KEY.format(cls='Car', kind='2D')),
             **error_budget(frames, car, args.score_thr, (camera.height, camera.width)))
-    command = 'python benchmarks/quickstart_error_budget.py ' + ' '.join(
-        sys.argv[1:] if argv is None else argv)
+    command = command_line(__file__, argv)
     lines = ['# Quickstart model: what limits its Car 2D AP40', '',
              f'Checkpoint `{args.checkpoint.name}` of `{args.work}`; matched cars: score >= '
              f'{args.score_thr}, matched in the image. Cells: share of matched cars whose '
@@ -139,11 +137,7 @@ def main(argv=None):
                      + f' | {r["median_yaw_err_mod_pi"]:.2f} | {r["yaw_err_mod_pi_histogram"]} | '
                      f'{r["median_depth_abs_rel"]:.3f} | {r["median_dims_abs_rel"]:.3f} |')
     lines += ['', f'Command: `{command}`']
-    args.results.parent.mkdir(parents=True, exist_ok=True)
-    with open(f'{args.results}.json', 'w') as f:
-        json.dump(dict(command=command, results=results), f, indent=1)
-    with open(f'{args.results}.md', 'w') as f:
-        f.write('\n'.join(lines) + '\n')
+    write_results(args.results, dict(command=command, results=results), '\n'.join(lines) + '\n')
     print('\n'.join(lines))
 
 

@@ -21,6 +21,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from _results import command_line, write_results
+
 HERE = Path(__file__).resolve().parent
 ARMS = ('corner_loss', 'loss_ori')
 
@@ -106,14 +108,9 @@ def main(argv=None):
             f'{f["matched"]} | {ratio} | {b["median_yaw_err_mod_pi"]:.2f} | '
             f'{b["iou"]["predicted"]["share_at_0p7"]:.2f} / '
             f'{b["iou"]["true yaw"]["share_at_0p7"]:.2f} | {r["train_s"]:.0f} |')
-    command = 'python benchmarks/quickstart_orientation_loss.py ' + ' '.join(
-        sys.argv[1:] if argv is None else argv)
+    command = command_line(__file__, argv)
     lines += ['', f'Command: `{command}` (per-run commands: `argv` in the json).']
-    args.results.parent.mkdir(parents=True, exist_ok=True)
-    with open(f'{args.results}.json', 'w') as f:
-        json.dump(dict(command=command, rows=rows), f, indent=1)
-    with open(f'{args.results}.md', 'w') as f:
-        f.write('\n'.join(lines) + '\n')
+    write_results(args.results, dict(command=command, rows=rows), '\n'.join(lines) + '\n')
     print('\n'.join(lines))
 
 
