@@ -20,6 +20,16 @@ each as an option:
   orientation only through the corner L1 of ``B_i^ori``; in the CPU quickstart's 800
   iterations that does not learn the yaw, and adding this term lifts Car 2D AP40 about
   sevenfold (two seeds, ``benchmarks/results/quickstart_orientation_loss.md``).
+- **Direct depth loss** (``loss_depth``; not in SMOKE or IPD3D, off by default): a loss
+  on each object's relative depth ``z_pred / z_gt`` against 1, i.e. its absolute relative
+  depth error ``|z_pred - z_gt| / z_gt`` with an L1 loss, averaged over the objects. SMOKE
+  supervises the depth only through the corner L1 of ``B_i^loc``.
+- **Front/back-symmetric orientation** (``symmetric_orientation``; not in SMOKE or IPD3D, off
+  by default): for objects whose front and back look alike (the synthetic world's boxes), a
+  yaw and the yaw turned by ``pi`` give the same box, yet SMOKE's corner L1 matches corners
+  by index and charges the turned one the largest residual. With this switch the corner
+  residual of ``B_i^ori`` is the smaller of ``B_i^ori``'s and that of ``B_i^ori`` turned by
+  ``pi``, and ``loss_ori`` the smaller of the losses to ``t`` and ``-t``.
 - **Multi-group refinement** (Table II, row 4; CBGS [24]): ``class_groups``
   splits the classes into groups, each with its own 1x1 classification conv
   (its classes' heatmap channels) and 1x1 regression conv (8 SMOKE channels, +1
@@ -71,6 +81,7 @@ fused with ``m``. The threshold is on ``score_cls`` because eq. (4) only sees th
 ratios of the ``m_i``: the common level of ``m`` is not fixed by training, and a
 threshold on the fused score would drop a level-dependent share of detections.
 """
+import math
 import warnings
 from typing import List, Optional, Sequence, Tuple
 
@@ -227,6 +238,12 @@ class IPD3DHead(SMOKEMono3DHead):
             channels against ``(cos alpha, -sin alpha)``, summed over the two channels and
             averaged over the objects; reported as ``loss_ori``. Default None (off, as
             SMOKE and IPD3D).
+        loss_depth (dict, optional): direct depth loss config (e.g.
+            ``dict(type='mmdet.L1Loss', loss_weight=1.0)``) on ``z_pred / z_gt`` of the
+            objects' ``B_i^loc`` against 1, averaged over the objects; reported as
+            ``loss_depth``. Default None (off, as SMOKE and IPD3D).
+        symmetric_orientation (bool): score the orientation box and ``loss_ori`` up to a
+            turn by ``pi`` (see above). Default False (as SMOKE and IPD3D).
         gaussian_radius_scale (float): multiplies the CenterNet Gaussian radius
             (min IoU 0.7) of the GT heatmap. Default 1.0 (upstream).
         min_radius (int): lower bound of the radius. Default 0 (upstream).
@@ -246,6 +263,8 @@ class IPD3DHead(SMOKEMono3DHead):
                  orc_score: bool = True,
                  loss_orc: OptConfigType = None,
                  loss_ori: OptConfigType = None,
+                 loss_depth: OptConfigType = None,
+                 symmetric_orientation: bool = False,
                  gaussian_radius_scale: float = 1.0,
                  min_radius: int = 0,
                  **kwargs) -> None:
@@ -270,6 +289,8 @@ class IPD3DHead(SMOKEMono3DHead):
         self.orc_score = orc_score
         self.loss_orc = MODELS.build(loss_orc or dict(type='ORCLoss')) if use_orc else None
         self.loss_ori = MODELS.build(loss_ori) if loss_ori is not None else None
+        self.loss_depth = MODELS.build(loss_depth) if loss_depth is not None else None
+        self.symmetric_orientation = bool(symmetric_orientation)
         self.gaussian_radius_scale = float(gaussian_radius_scale)
         self.min_radius = int(min_radius)
         self.test_cfg = resolve_topk_alias(self.test_cfg)
@@ -374,7 +395,8 @@ class IPD3DHead(SMOKEMono3DHead):
 
         Returns:
             dict: ``ori`` / ``dim`` / ``loc``: boxes (N, 7) with only that group of
-            parameters predicted; ``ori_vector``: the normalised ``(s, c)`` (N, 2); with
+            parameters predicted (with ``symmetric_orientation`` also ``ori_turned``,
+            ``ori`` turned by ``pi``); ``ori_vector``: the normalised ``(s, c)`` (N, 2); with
             ORC also ``orc``: logits ``o`` (N,).
         """
         width = pred_reg.shape[3]
@@ -391,9 +413,25 @@ class IPD3DHead(SMOKEMono3DHead):
                      dim=encode(gt_locations, dimensions, gt_orientations, batch_img_metas),
                      loc=encode(locations, gt_dimensions, gt_orientations, batch_img_metas),
                      ori_vector=regression[indices][:, self.ori_channel])
+        if self.symmetric_orientation:
+            preds['ori_turned'] = encode(gt_locations, gt_dimensions, orientations + math.pi,
+                                         batch_img_metas)
         if self.use_orc:
             preds['orc'] = regression[indices, ORC_CHANNEL]
         return preds
+
+    def _corner_residuals(self, preds: dict, gt_corners: Tensor) -> dict:
+        """Per-object corner residual (N,) of each disentangled box: the configured
+        ``loss_bbox`` summed over the 8 corners x 3 coordinates; with
+        ``symmetric_orientation`` the ``ori`` one is the smaller of ``B_i^ori``'s and
+        ``B_i^ori`` turned by ``pi``'s."""
+        def residual(boxes):
+            return self.loss_bbox(boxes.corners, gt_corners,
+                                  reduction_override='none').flatten(1).sum(1)
+        residuals = {key: residual(preds[key]) for key in _DISENTANGLED}
+        if self.symmetric_orientation:
+            residuals['ori'] = torch.minimum(residuals['ori'], residual(preds['ori_turned']))
+        return residuals
 
     def _loss_heatmap(self, heatmap: Tensor, target: Tensor) -> Tensor:
         """Focal loss summed over class groups, each averaged over its own peaks."""
@@ -424,16 +462,17 @@ class IPD3DHead(SMOKEMono3DHead):
             dict: ``loss_cls`` (summed over groups) and ``loss_bbox``: upstream's
             summed corner L1 of the three disentangled boxes, or with ORC
             ``sum_g ORCLoss(o, r, image)`` over each group's objects; with ``loss_ori``
-            also ``loss_ori``. A batch without objects gives zero regression losses
-            (upstream raises).
+            / ``loss_depth`` also ``loss_ori`` / ``loss_depth``. A batch without objects
+            gives zero regression losses (upstream raises).
         """
         assert len(cls_scores) == len(bbox_preds) == 1
         heatmap, pred_reg = cls_scores[0], bbox_preds[0]
         if sum(len(inst.labels_3d) for inst in batch_gt_instances_3d) == 0:
             losses = dict(loss_cls=self._loss_heatmap(heatmap, torch.zeros_like(heatmap)),
                           loss_bbox=pred_reg.sum() * 0)
-            if self.loss_ori is not None:
-                losses['loss_ori'] = pred_reg.sum() * 0
+            for name in ('loss_ori', 'loss_depth'):
+                if getattr(self, name) is not None:
+                    losses[name] = pred_reg.sum() * 0
             return losses
         heatmap_target, _, targets = self.get_targets(
             batch_gt_instances_3d, batch_gt_instances, heatmap.shape, batch_img_metas)
@@ -443,14 +482,14 @@ class IPD3DHead(SMOKEMono3DHead):
             gt_orientations=targets['gt_yaws'], indices=targets['indices'],
             batch_img_metas=batch_img_metas, pred_reg=pred_reg)
         reg_inds, gt_corners = targets['reg_indices'], targets['gt_cors']
-        if not self.use_orc:
+        if self.use_orc or self.symmetric_orientation:
+            residual = sum(self._corner_residuals(preds, gt_corners).values())
+        if not self.use_orc and self.symmetric_orientation:
+            loss_bbox = residual[reg_inds].sum()
+        elif not self.use_orc:
             loss_bbox = sum(self.loss_bbox(preds[key].corners[reg_inds], gt_corners[reg_inds])
                             for key in _DISENTANGLED)
         else:
-            residual = sum(
-                self.loss_bbox(preds[key].corners, gt_corners,
-                               reduction_override='none').flatten(1).sum(1)
-                for key in _DISENTANGLED)
             labels_3d = targets['gt_labels_3d']
             image_ids = torch.arange(labels_3d.shape[0], device=labels_3d.device)
             image_ids = image_ids.repeat_interleave(labels_3d.shape[1])[targets['indices']]
@@ -464,8 +503,20 @@ class IPD3DHead(SMOKEMono3DHead):
         if self.loss_ori is not None:
             target = orientation_target(targets['gt_yaws'], gt_locations=targets['gt_locs'][
                 targets['indices']])
-            losses['loss_ori'] = self.loss_ori(preds['ori_vector'][reg_inds], target[reg_inds],
-                                               avg_factor=max(1, int(reg_inds.sum())))
+            vector, target = preds['ori_vector'][reg_inds], target[reg_inds]
+            if self.symmetric_orientation:
+                error = torch.minimum(
+                    self.loss_ori(vector, target, reduction_override='none').sum(1),
+                    self.loss_ori(vector, -target, reduction_override='none').sum(1))
+                losses['loss_ori'] = error.sum() / max(1, int(reg_inds.sum()))
+            else:
+                losses['loss_ori'] = self.loss_ori(vector, target,
+                                                   avg_factor=max(1, int(reg_inds.sum())))
+        if self.loss_depth is not None:
+            gt_depths = targets['gt_locs'][targets['indices']][reg_inds, 2]
+            relative = preds['loc'].tensor[reg_inds, 2] / gt_depths
+            losses['loss_depth'] = self.loss_depth(relative, torch.ones_like(relative),
+                                                   avg_factor=max(1, int(reg_inds.sum())))
         return losses
 
     # --------------------------------------------------------------- inference

@@ -37,7 +37,7 @@ def _maps_with_orientation(head, samples, turn=0.0):
     target = orientation_target(t['gt_yaws'], t['gt_locs'][t['indices']])
     c, s = math.cos(turn), math.sin(turn)
     turned = target @ torch.tensor([[c, s], [-s, c]])
-    reg = torch.zeros(len(samples), 8, FEAT_H, FEAT_W)
+    reg = torch.zeros(len(samples), head.reg_channels, FEAT_H, FEAT_W)
     reg[:, 6:8] = torch.tensor([0.0, 1.0])[:, None, None]
     k = t['gt_labels_3d'].shape[1]
     real = torch.nonzero(t['indices']).view(-1)
@@ -91,3 +91,26 @@ def test_training_the_orientation_channels_on_a_fixed_batch_learns_the_yaw(smoke
         optim.step()
         history.append(losses['loss_ori'].item())
     assert history[-1] < 0.2 * history[0]
+
+
+@pytest.mark.parametrize('use_orc', [False, True])
+def test_symmetric_orientation_scores_a_box_turned_by_pi_as_the_box(smoke_cfg, use_orc):
+    samples = kitti_batch()
+    gt3d, gt2d = gts(samples)
+    plain = _head(smoke_cfg, use_orc=use_orc, loss_ori=L1)
+    symmetric = _head(smoke_cfg, use_orc=use_orc, loss_ori=L1, symmetric_orientation=True)
+    losses = {}
+    for turn in (0.0, math.pi, 0.4, math.pi + 0.4):
+        heat, reg, *_ = _maps_with_orientation(plain, samples, turn=turn)
+        for name, head in (('plain', plain), ('symmetric', symmetric)):
+            losses[name, turn] = head.loss_by_feat([heat], [reg], gt3d, gt2d, metas(samples))
+    for key in ('loss_bbox', 'loss_ori'):
+        # a turn by pi is free for the symmetric head, and the largest error for the plain one
+        torch.testing.assert_close(losses['symmetric', math.pi][key],
+                                   losses['symmetric', 0.0][key])
+        torch.testing.assert_close(losses['symmetric', math.pi + 0.4][key],
+                                   losses['symmetric', 0.4][key])
+        assert losses['plain', math.pi][key] > losses['plain', 0.0][key] + 0.1
+        # within a quarter turn of the truth the nearer of the two is the truth itself
+        torch.testing.assert_close(losses['symmetric', 0.4][key], losses['plain', 0.4][key])
+    assert losses['symmetric', math.pi]['loss_ori'].item() == pytest.approx(0.0, abs=1e-6)
