@@ -50,7 +50,15 @@ parser.add_argument('--azimuth', type=float, default=None,
 parser.add_argument('--num-objects', type=int, nargs=2, default=None,
                     help='range of objects per scene (default: the quickstart WORLD)')
 parser.add_argument('--loss-ori', type=float, default=None, metavar='WEIGHT',
-                    help="add IPD3DHead's direct orientation loss (L1) with this weight")
+                    help="IPD3DHead's direct orientation loss (L1) with this weight, 0: off "
+                         "(default: the config's, weight 1)")
+parser.add_argument('--loss-depth', type=float, default=None, metavar='WEIGHT',
+                    help="add IPD3DHead's direct depth loss (L1 on z_pred / z_gt) with this weight")
+parser.add_argument('--symmetric-orientation', action='store_true',
+                    help="IPD3DHead's symmetric_orientation (yaw scored up to a turn by pi)")
+parser.add_argument('--ema', type=float, default=None, metavar='MOMENTUM',
+                    help="train with mmengine's EMAHook (ExponentialMovingAverage of this "
+                         'momentum, buffers too); checkpoints then hold the averaged weights')
 cli = parser.parse_args()
 out, frames, epochs, every = cli.out, cli.frames, cli.epochs, cli.every
 width, lr, max_distance, batch = cli.width, cli.lr, cli.max_distance, cli.batch
@@ -71,8 +79,16 @@ args = qs.build_parser().parse_args(['--epochs', str(epochs), '--input-width', s
 register_all_modules(init_default_scope=True)
 cfg = qs.load_config(args, out / 'train')
 cfg.train_dataloader.batch_size = batch
-if cli.loss_ori is not None:
-    cfg.model.bbox_head.loss_ori = dict(type='mmdet.L1Loss', loss_weight=cli.loss_ori)
+if cli.loss_ori is not None:  # 0: off
+    cfg.model.bbox_head.loss_ori = (dict(type='mmdet.L1Loss', loss_weight=cli.loss_ori)
+                                    if cli.loss_ori > 0 else None)
+if cli.loss_depth is not None:
+    cfg.model.bbox_head.loss_depth = dict(type='mmdet.L1Loss', loss_weight=cli.loss_depth)
+if cli.symmetric_orientation:
+    cfg.model.bbox_head.symmetric_orientation = True
+if cli.ema is not None:
+    cfg.custom_hooks = [dict(type='EMAHook', ema_type='ExponentialMovingAverage',
+                             momentum=cli.ema, update_buffers=True)]
 from_cfg = Runner.from_cfg.__func__
 
 

@@ -1,8 +1,11 @@
-"""Does IPD3DHead's direct orientation loss (``loss_ori``) let the quickstart learn the yaw?
+"""Does IPD3DHead's direct orientation loss (``loss_ori``) let the quickstart learn the yaw, and
+what do other changes on top of it bring?
 
-Two arms that differ in one thing only, on the same worlds, budget and seeds: the quickstart's
-IPD3D config as it was (SMOKE's corner loss + ORC supervise the orientation), and the same with
-``loss_ori=dict(type='mmdet.L1Loss', loss_weight=WEIGHT)``. Each arm and seed is one run of
+Arms that differ in one thing only, on the same worlds, budget and seeds (:data:`ARMS`):
+``corner_loss``, the quickstart's IPD3D config without ``loss_ori`` (SMOKE's corner loss + ORC
+supervise the orientation); ``loss_ori``, the same with
+``loss_ori=dict(type='mmdet.L1Loss', loss_weight=WEIGHT)`` (the quickstart's config); and
+``loss_ori`` plus one change each (``--arms``). Each arm and seed is one run of
 ``benchmarks/quickstart_learning_curve.py`` (320 training frames, ``EPOCHS`` epochs of batch 8,
 lr 4e-3, 320 x 96, one torch thread, 20 held-out frames); the final checkpoint is then scored by
 ``benchmarks/quickstart_error_budget.py`` (median yaw error mod pi, share of matched cars whose
@@ -10,6 +13,8 @@ projected box reaches IoU 0.7).
 
     python benchmarks/quickstart_orientation_loss.py OUT --seeds 0 1 --epochs 20 \\
         --results benchmarks/results/quickstart_orientation_loss
+    python benchmarks/quickstart_orientation_loss.py OUT --arms loss_ori ema marked_fronts \\
+        loss_depth symmetric_orientation input_416 --results benchmarks/results/quickstart_arms
 
 Runs whose ``OUT/<arm>_seed<S>/curve.json`` exists are reused (not retrained); ``--jobs`` runs
 that many trainings side by side.
@@ -24,13 +29,27 @@ from pathlib import Path
 from _results import command_line, write_results
 
 HERE = Path(__file__).resolve().parent
-ARMS = ('corner_loss', 'loss_ori')
+#: arm -> (input width, flags of quickstart_learning_curve.py besides ``--loss-ori WEIGHT``);
+#: ``corner_loss`` turns ``loss_ori`` off (``--loss-ori 0``)
+ARMS = {
+    'corner_loss': (320, []),
+    'loss_ori': (320, []),
+    'ema': (320, ['--ema', '0.01']),  # mmengine EMAHook, momentum 0.01 (~100 iterations)
+    'marked_fronts': (320, ['--marked-fronts']),  # the world's fronts painted
+    'loss_depth': (320, ['--loss-depth', '1']),  # IPD3DHead loss_depth, weight 1
+    'symmetric_orientation': (320, ['--symmetric-orientation']),
+    'input_416': (416, []),  # 416 x 128 input instead of 320 x 96
+}
+TITLES = {('corner_loss', 'loss_ori'): 'direct orientation loss vs. the corner loss alone'}
 
 
 def parse_args(argv=None):
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('out', type=Path, help='work folder (one sub-folder per arm and seed)')
+    parser.add_argument('--arms', nargs='+', choices=list(ARMS),
+                        default=['corner_loss', 'loss_ori'],
+                        help='arms (default corner_loss loss_ori); the first is the reference')
     parser.add_argument('--seeds', type=int, nargs='+', default=[0, 1])
     parser.add_argument('--epochs', type=int, default=20, help='epochs of 40 iterations (20)')
     parser.add_argument('--weight', type=float, default=1.0, help='loss_ori weight (1.0)')
@@ -46,10 +65,11 @@ def run_dir(out: Path, arm: str, seed: int) -> Path:
 
 def train_command(args, arm: str, seed: int) -> list:
     every = max(1, args.epochs // 4)
-    cmd = [sys.executable, str(HERE / 'quickstart_learning_curve.py'),
-           str(run_dir(args.out, arm, seed)), '320', str(args.epochs), str(every), '320',
-           '0.004', '35', '8', '--seed', str(seed)]
-    return cmd + (['--loss-ori', str(args.weight)] if arm == 'loss_ori' else [])
+    width, flags = ARMS[arm]
+    weight = 0.0 if arm == 'corner_loss' else args.weight
+    return [sys.executable, str(HERE / 'quickstart_learning_curve.py'),
+            str(run_dir(args.out, arm, seed)), '320', str(args.epochs), str(every), str(width),
+            '0.004', '35', '8', '--seed', str(seed), '--loss-ori', str(weight), *flags]
 
 
 def run_all(commands: list, jobs: int) -> None:
@@ -67,7 +87,7 @@ def run_all(commands: list, jobs: int) -> None:
 def main(argv=None):
     args = parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    runs = [(arm, seed) for seed in args.seeds for arm in ARMS]
+    runs = [(arm, seed) for seed in args.seeds for arm in args.arms]
     todo = [(train_command(args, arm, seed), args.out / f'{arm}_seed{seed}.log')
             for arm, seed in runs if not (run_dir(args.out, arm, seed) / 'curve.json').exists()]
     run_all(todo, args.jobs)
@@ -89,12 +109,21 @@ def main(argv=None):
         final = curve['curve'][-1]
         rows.append(dict(arm=arm, seed=seed, argv=curve['argv'], train_s=curve['train_s'],
                          curve=curve['curve'], final=final, held_out_budget=held))
-    lines = ['# Quickstart: direct orientation loss vs. the corner loss alone', '',
+    arms = tuple(args.arms)
+    title = TITLES.get(arms, f'{", ".join(arms[1:])} vs. {arms[0]}')
+    if arms in TITLES:
+        differ = f'only in `loss_ori` (weight {args.weight}); same worlds'
+    else:
+        differ = (f'from `{arms[0]}` in one thing each (`ARMS` in the script; `loss_ori` weight '
+                  f'{args.weight}); same worlds'
+                  + (' (`marked_fronts`: the same objects, fronts painted)'
+                     if 'marked_fronts' in arms else ''))
+    lines = [f'# Quickstart: {title}', '',
              f'Held-out frames of the training camera (20 frames, '
              f'{rows[0]["held_out_budget"]["true_cars"]} true cars); '
              f'{args.epochs} epochs = {args.epochs * 40} iterations of batch 8, one torch '
-             'thread. Arms differ only in `loss_ori` (weight '
-             f'{args.weight}); same worlds, seeds and budget. Matched cars: score >= 0.3.', '',
+             f'thread. Arms differ {differ}, seeds and budget. Matched cars: score >= 0.3.',
+             '',
              '| arm | seed | Car 2D AP40 (moderate) by iteration | final Car 2D AP40 | matched '
              '| median depth ratio | median yaw err mod pi (rad) | matched cars at IoU >= 0.7 '
              '(predicted / true yaw) | train s |',
@@ -108,6 +137,15 @@ def main(argv=None):
             f'{f["matched"]} | {ratio} | {b["median_yaw_err_mod_pi"]:.2f} | '
             f'{b["iou"]["predicted"]["share_at_0p7"]:.2f} / '
             f'{b["iou"]["true yaw"]["share_at_0p7"]:.2f} | {r["train_s"]:.0f} |')
+    if arms not in TITLES:
+        final = {(r['arm'], r['seed']): r['final']['car_2d_ap40'] for r in rows}
+        lines += ['', '| arm | final Car 2D AP40 by seed | mean | mean change vs. '
+                  f'`{arms[0]}` |', '|---|---|---|---|']
+        for arm in arms:
+            ap = [final[arm, seed] for seed in args.seeds]
+            change = sum(a - final[arms[0], seed] for a, seed in zip(ap, args.seeds))
+            lines.append(f'| {arm} | {" / ".join(f"{a:.1f}" for a in ap)} | '
+                         f'{sum(ap) / len(ap):.1f} | {change / len(ap):+.1f} |')
     command = command_line(__file__, argv)
     lines += ['', f'Command: `{command}` (per-run commands: `argv` in the json).']
     write_results(args.results, dict(command=command, rows=rows), '\n'.join(lines) + '\n')
