@@ -97,7 +97,8 @@ def main(argv=None):
         if not (folder / 'error_budget.json').exists():
             budget.append(([sys.executable, str(HERE / 'quickstart_error_budget.py'), str(folder),
                             str(folder / f'work/epoch_{args.epochs}.pth'),
-                            '--results', str(folder / 'error_budget')],
+                            '--results', str(folder / 'error_budget'),
+                            '--input-width', str(ARMS[arm][0])],
                            folder / 'error_budget.log'))
     run_all(budget, args.jobs)
 
@@ -146,6 +147,8 @@ def main(argv=None):
             change = sum(a - final[arms[0], seed] for a, seed in zip(ap, args.seeds))
             lines.append(f'| {arm} | {" / ".join(f"{a:.1f}" for a in ap)} | '
                          f'{sum(ap) / len(ap):.1f} | {change / len(ap):+.1f} |')
+        lines += ['', '`train s` is the wall time under the load of its moment (two runs side by '
+                  'side, at times next to other jobs): it does not time the arms.']
     command = command_line(__file__, argv)
     lines += ['', f'Command: `{command}` (per-run commands: `argv` in the json).']
     write_results(args.results, dict(command=command, rows=rows), '\n'.join(lines) + '\n')
