@@ -14,7 +14,7 @@ H = ``OUT 320 40 5 320 0.004 35 8 --seed 0 --marked-fronts``,
 R = ``OUT 320 20 5 320 0.004 35 8 --seed 0 --heading-spread=0.26``,
 S = ``... --heading-spread=0.26 --azimuth 0.7 --num-objects 8 16``,
 T = ``... --azimuth 0.7 --num-objects 8 16``,
-L = ``OUT 320 60 10 320 0.004 35 8 --seed 0 --loss-ori 1``; the arms of
+L / L1 = ``OUT 320 60 10 320 0.004 35 8 --seed 0 / 1 --loss-ori 1``; the arms of
 ``benchmarks/quickstart_orientation_loss.py`` are runs of this script (``--loss-ori``).
 """
 import argparse
