@@ -29,16 +29,18 @@ from pathlib import Path
 from _results import command_line, write_results
 
 HERE = Path(__file__).resolve().parent
-#: arm -> (input width, flags of quickstart_learning_curve.py besides ``--loss-ori WEIGHT``);
+#: arm -> (input width, lr, flags of quickstart_learning_curve.py besides ``--loss-ori WEIGHT``);
 #: ``corner_loss`` turns ``loss_ori`` off (``--loss-ori 0``)
 ARMS = {
-    'corner_loss': (320, []),
-    'loss_ori': (320, []),
-    'ema': (320, ['--ema', '0.01']),  # mmengine EMAHook, momentum 0.01 (~100 iterations)
-    'marked_fronts': (320, ['--marked-fronts']),  # the world's fronts painted
-    'loss_depth': (320, ['--loss-depth', '1']),  # IPD3DHead loss_depth, weight 1
-    'symmetric_orientation': (320, ['--symmetric-orientation']),
-    'input_416': (416, []),  # 416 x 128 input instead of 320 x 96
+    'corner_loss': (320, 0.004, []),
+    'loss_ori': (320, 0.004, []),
+    'ema': (320, 0.004, ['--ema', '0.01']),  # mmengine EMAHook, momentum 0.01 (~100 iterations)
+    'marked_fronts': (320, 0.004, ['--marked-fronts']),  # the world's fronts painted
+    'loss_depth': (320, 0.004, ['--loss-depth', '1']),  # IPD3DHead loss_depth, weight 1
+    'symmetric_orientation': (320, 0.004, ['--symmetric-orientation']),
+    'input_416': (416, 0.004, []),  # 416 x 128 input instead of 320 x 96
+    'lr_2e-3': (320, 0.002, []),  # Adam lr 2e-3 instead of 4e-3
+    'lr_8e-3': (320, 0.008, []),
 }
 TITLES = {('corner_loss', 'loss_ori'): 'direct orientation loss vs. the corner loss alone'}
 
@@ -65,11 +67,11 @@ def run_dir(out: Path, arm: str, seed: int) -> Path:
 
 def train_command(args, arm: str, seed: int) -> list:
     every = max(1, args.epochs // 4)
-    width, flags = ARMS[arm]
+    width, lr, flags = ARMS[arm]
     weight = 0.0 if arm == 'corner_loss' else args.weight
     return [sys.executable, str(HERE / 'quickstart_learning_curve.py'),
             str(run_dir(args.out, arm, seed)), '320', str(args.epochs), str(every), str(width),
-            '0.004', '35', '8', '--seed', str(seed), '--loss-ori', str(weight), *flags]
+            str(lr), '35', '8', '--seed', str(seed), '--loss-ori', str(weight), *flags]
 
 
 def run_all(commands: list, jobs: int) -> None:
