@@ -5,7 +5,15 @@ import pytest
 import torch
 from mmdet3d.registry import MODELS
 
-from tests.support.ipd3d_heads import FEAT_H, FEAT_W, features, gts, kitti_batch, make_sample, metas
+from tests.support.ipd3d_heads import (
+    FEAT_H,
+    FEAT_W,
+    check_optional_loss,
+    gts,
+    kitti_batch,
+    metas,
+    train_on_fixed_batch,
+)
 
 L1 = dict(type='mmdet.L1Loss', loss_weight=1.0)
 BASE_DEPTH = (28.01, 16.32)  # SMOKE's (mu, sigma), mmdet3d::_base_/models/smoke.py
@@ -43,26 +51,9 @@ def test_the_loss_is_the_mean_absolute_relative_depth_error(smoke_cfg, scale):
 
 
 def test_it_is_off_by_default_and_zero_without_objects(smoke_cfg):
-    x = (features(3), )
-    assert 'loss_depth' not in _head(smoke_cfg).loss(x, kitti_batch())
-    head = _head(smoke_cfg, loss_depth=L1)
-    empty = [make_sample(torch.zeros(0, 7), []) for _ in range(2)]
-    losses = head.loss((features(2), ), empty)
-    assert losses['loss_depth'].item() == 0 and losses['loss_depth'].grad_fn is not None
+    check_optional_loss(_head(smoke_cfg), _head(smoke_cfg, loss_depth=L1), 'loss_depth')
 
 
 def test_training_on_a_fixed_batch_brings_the_depth_error_down(smoke_cfg):
-    torch.manual_seed(0)
-    head = _head(smoke_cfg, loss_depth=L1)
-    head.init_weights()
-    samples = kitti_batch()[:1]
-    x = (features(1), )
-    optim = torch.optim.Adam(head.parameters(), lr=1e-3)
-    history = []
-    for _ in range(60):
-        losses = head.loss(x, samples)
-        optim.zero_grad()
-        sum(losses.values()).backward()
-        optim.step()
-        history.append(losses['loss_depth'].item())
+    history = train_on_fixed_batch(_head(smoke_cfg, loss_depth=L1), 'loss_depth')
     assert history[-1] < 0.2 * history[0]

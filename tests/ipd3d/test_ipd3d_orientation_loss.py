@@ -7,7 +7,15 @@ import torch
 from mmdet3d.registry import MODELS
 
 from mono3d_plugins.ipd3d.ipd3d_head import orientation_target
-from tests.support.ipd3d_heads import FEAT_H, FEAT_W, features, gts, kitti_batch, make_sample, metas
+from tests.support.ipd3d_heads import (
+    FEAT_H,
+    FEAT_W,
+    check_optional_loss,
+    gts,
+    kitti_batch,
+    metas,
+    train_on_fixed_batch,
+)
 
 L1 = dict(type='mmdet.L1Loss', loss_weight=1.0)
 
@@ -68,28 +76,11 @@ def test_the_loss_is_zero_at_the_target_and_the_mean_l1_off_it(smoke_cfg):
 
 
 def test_it_is_off_by_default_and_zero_without_objects(smoke_cfg):
-    x = (features(3), )
-    assert 'loss_ori' not in _head(smoke_cfg).loss(x, kitti_batch())
-    head = _head(smoke_cfg, loss_ori=L1)
-    empty = [make_sample(torch.zeros(0, 7), []) for _ in range(2)]
-    losses = head.loss((features(2), ), empty)
-    assert losses['loss_ori'].item() == 0 and losses['loss_ori'].grad_fn is not None
+    check_optional_loss(_head(smoke_cfg), _head(smoke_cfg, loss_ori=L1), 'loss_ori')
 
 
 def test_training_the_orientation_channels_on_a_fixed_batch_learns_the_yaw(smoke_cfg):
-    torch.manual_seed(0)
-    head = _head(smoke_cfg, loss_ori=L1)
-    head.init_weights()
-    samples = kitti_batch()[:1]
-    x = (features(1), )
-    optim = torch.optim.Adam(head.parameters(), lr=1e-3)
-    history = []
-    for _ in range(60):
-        losses = head.loss(x, samples)
-        optim.zero_grad()
-        sum(losses.values()).backward()
-        optim.step()
-        history.append(losses['loss_ori'].item())
+    history = train_on_fixed_batch(_head(smoke_cfg, loss_ori=L1), 'loss_ori')
     assert history[-1] < 0.2 * history[0]
 
 

@@ -96,3 +96,31 @@ def metas(samples):
 
 def gts(samples):
     return ([s.gt_instances_3d for s in samples], [s.gt_instances for s in samples])
+
+
+def train_on_fixed_batch(head, loss_name, steps=60, lr=1e-3):
+    """Train ``head`` (initialised, seed 0) with Adam on the first sample of
+    :func:`kitti_batch` and fixed features, on the sum of all its losses; returns the
+    history of ``loss_name``."""
+    torch.manual_seed(0)
+    head.init_weights()
+    samples = kitti_batch()[:1]
+    x = (features(1), )
+    optim = torch.optim.Adam(head.parameters(), lr=lr)
+    history = []
+    for _ in range(steps):
+        losses = head.loss(x, samples)
+        optim.zero_grad()
+        sum(losses.values()).backward()
+        optim.step()
+        history.append(losses[loss_name].item())
+    return history
+
+
+def check_optional_loss(plain_head, head, loss_name):
+    """``loss_name`` is absent from ``plain_head``'s losses and, in ``head``, an exact zero that
+    stays in the graph on a batch without objects."""
+    assert loss_name not in plain_head.loss((features(3), ), kitti_batch())
+    empty = [make_sample(torch.zeros(0, 7), []) for _ in range(2)]
+    loss = head.loss((features(2), ), empty)[loss_name]
+    assert loss.item() == 0 and loss.grad_fn is not None
