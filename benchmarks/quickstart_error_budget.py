@@ -40,6 +40,8 @@ def parse_args(argv=None):
     parser.add_argument('--score-thr', type=float, default=0.3, help='matching score (0.3)')
     parser.add_argument('--input-width', type=int, default=None,
                         help="the checkpoint's input width, when not the config's (320)")
+    parser.add_argument('--model', default='ipd3d',
+                        help="the checkpoint's quickstart --model (default ipd3d)")
     parser.add_argument('--results', type=Path, required=True,
                         help='write RESULTS.json and RESULTS.md')
     return parser.parse_args(argv)
@@ -99,8 +101,9 @@ def main(argv=None):
     from mono3d_plugins.synthetic import PRESETS
     register_all_modules(init_default_scope=True)
     width = [] if args.input_width is None else ['--input-width', str(args.input_width)]
-    cfg = qs.load_config(qs.build_parser().parse_args(['--threads', '1', *width]),
-                         args.work / 'train')
+    cfg = qs.load_config(
+        qs.build_parser().parse_args(['--threads', '1', '--model', args.model, *width]),
+        args.work / 'train')
     model = MODELS.build(cfg.model)
     state = torch.load(args.checkpoint, map_location='cpu', weights_only=False)
     model.load_state_dict(state['state_dict'])

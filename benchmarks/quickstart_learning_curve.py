@@ -15,7 +15,9 @@ R = ``OUT 320 20 5 320 0.004 35 8 --seed 0 --heading-spread=0.26``,
 S = ``... --heading-spread=0.26 --azimuth 0.7 --num-objects 8 16``,
 T = ``... --azimuth 0.7 --num-objects 8 16``,
 L / L1 = ``OUT 320 60 10 320 0.004 35 8 --seed 0 / 1 --loss-ori 1``; the arms of
-``benchmarks/quickstart_orientation_loss.py`` are runs of this script (``--loss-ori``).
+``benchmarks/quickstart_orientation_loss.py`` are runs of this script (``--loss-ori``). The
+runs up to L1 trained the quickstart config of their time, which had the CenterNet neck:
+today's ``--model ctneck``.
 """
 import argparse
 import json
@@ -57,6 +59,9 @@ parser.add_argument('--loss-depth', type=float, default=None, metavar='WEIGHT',
                     help="add IPD3DHead's direct depth loss (L1 on z_pred / z_gt) with this weight")
 parser.add_argument('--symmetric-orientation', action='store_true',
                     help="IPD3DHead's symmetric_orientation (yaw scored up to a turn by pi)")
+parser.add_argument('--model', choices=sorted(qs.MODELS), default='ipd3d',
+                    help="the quickstart's --model (default ipd3d; ctneck: its CenterNet-neck "
+                         'ablation)')
 parser.add_argument('--ema', type=float, default=None, metavar='MOMENTUM',
                     help="train with mmengine's EMAHook (ExponentialMovingAverage of this "
                          'momentum, buffers too); checkpoints then hold the averaged weights')
@@ -76,7 +81,8 @@ if not (out / 'train/synth_meta.json').exists():
                        progress=False, scene_options=world)
 args = qs.build_parser().parse_args(['--epochs', str(epochs), '--input-width', str(width),
                                      '--lr', str(lr), '--threads', '1',
-                                     '--frames', str(frames), '--seed', str(cli.seed)])
+                                     '--frames', str(frames), '--seed', str(cli.seed),
+                                     '--model', cli.model])
 register_all_modules(init_default_scope=True)
 cfg = qs.load_config(args, out / 'train')
 cfg.train_dataloader.batch_size = batch

@@ -4,10 +4,12 @@ what do other changes on top of it bring?
 Arms that differ in one thing only, on the same worlds, budget and seeds (:data:`ARMS`):
 ``corner_loss``, the quickstart's IPD3D config without ``loss_ori`` (SMOKE's corner loss + ORC
 supervise the orientation); ``loss_ori``, the same with
-``loss_ori=dict(type='mmdet.L1Loss', loss_weight=WEIGHT)`` (the quickstart's config); and
-``loss_ori`` plus one change each (``--arms``). Each arm and seed is one run of
+``loss_ori=dict(type='mmdet.L1Loss', loss_weight=WEIGHT)`` (the quickstart's config until the
+DLA neck, today's ``--model ctneck``); ``loss_ori`` plus one change each; and ``dla_neck``
+(today's quickstart config) with or without changes (``--arms``). Each arm and seed is one run of
 ``benchmarks/quickstart_learning_curve.py`` (320 training frames, ``EPOCHS`` epochs of batch 8,
-lr 4e-3, 320 x 96, one torch thread, 20 held-out frames); the final checkpoint is then scored by
+lr 4e-3, 320 x 96, one torch thread, 20 held-out frames; :data:`FRAMES`: other training frames,
+the same iterations); the final checkpoint is then scored by
 ``benchmarks/quickstart_error_budget.py`` (median yaw error mod pi, share of matched cars whose
 projected box reaches IoU 0.7).
 
@@ -15,6 +17,8 @@ projected box reaches IoU 0.7).
         --results benchmarks/results/quickstart_orientation_loss
     python benchmarks/quickstart_orientation_loss.py OUT --arms loss_ori ema marked_fronts \\
         loss_depth symmetric_orientation input_416 --results benchmarks/results/quickstart_arms
+    python benchmarks/quickstart_orientation_loss.py OUT --arms loss_ori dla_neck \\
+        --results benchmarks/results/quickstart_neck
 
 Runs whose ``OUT/<arm>_seed<S>/curve.json`` exists are reused (not retrained); ``--jobs`` runs
 that many trainings side by side.
@@ -29,20 +33,35 @@ from pathlib import Path
 from _results import command_line, write_results
 
 HERE = Path(__file__).resolve().parent
-#: arm -> (input width, lr, flags of quickstart_learning_curve.py besides ``--loss-ori WEIGHT``);
-#: ``corner_loss`` turns ``loss_ori`` off (``--loss-ori 0``)
+#: arm -> (quickstart --model, input width, lr, flags of quickstart_learning_curve.py besides
+#: ``--loss-ori WEIGHT``); ``corner_loss`` turns ``loss_ori`` off (``--loss-ori 0``). The arms
+#: up to ``lr_8e-3`` were measured on the quickstart config of their time, which had the
+#: CenterNet neck (``ctneck``); ``dla_neck`` is today's quickstart config, the DLA neck.
 ARMS = {
-    'corner_loss': (320, 0.004, []),
-    'loss_ori': (320, 0.004, []),
-    'ema': (320, 0.004, ['--ema', '0.01']),  # mmengine EMAHook, momentum 0.01 (~100 iterations)
-    'marked_fronts': (320, 0.004, ['--marked-fronts']),  # the world's fronts painted
-    'loss_depth': (320, 0.004, ['--loss-depth', '1']),  # IPD3DHead loss_depth, weight 1
-    'symmetric_orientation': (320, 0.004, ['--symmetric-orientation']),
-    'input_416': (416, 0.004, []),  # 416 x 128 input instead of 320 x 96
-    'lr_2e-3': (320, 0.002, []),  # Adam lr 2e-3 instead of 4e-3
-    'lr_8e-3': (320, 0.008, []),
+    'corner_loss': ('ctneck', 320, 0.004, []),
+    'loss_ori': ('ctneck', 320, 0.004, []),
+    # mmengine EMAHook, momentum 0.01 (~100 iterations)
+    'ema': ('ctneck', 320, 0.004, ['--ema', '0.01']),
+    'marked_fronts': ('ctneck', 320, 0.004, ['--marked-fronts']),  # the world's fronts painted
+    'loss_depth': ('ctneck', 320, 0.004, ['--loss-depth', '1']),  # IPD3DHead loss_depth, weight 1
+    'symmetric_orientation': ('ctneck', 320, 0.004, ['--symmetric-orientation']),
+    'input_416': ('ctneck', 416, 0.004, []),  # 416 x 128 input instead of 320 x 96
+    'lr_2e-3': ('ctneck', 320, 0.002, []),  # Adam lr 2e-3 instead of 4e-3
+    'lr_8e-3': ('ctneck', 320, 0.008, []),
+    'dla_neck': ('ipd3d', 320, 0.004, []),  # all four stages into the DLA neck
+    'dla_neck_ema': ('ipd3d', 320, 0.004, ['--ema', '0.01']),
+    'dla_neck_640_frames': ('ipd3d', 320, 0.004, ['--ema', '0.01']),
 }
-TITLES = {('corner_loss', 'loss_ori'): 'direct orientation loss vs. the corner loss alone'}
+#: arms trained on other than 320 frames; their epochs scale so that the iterations stay equal
+FRAMES = {'dla_neck_640_frames': 640}
+#: arms compared on their own -> (title, what the arms differ in)
+TITLES = {('corner_loss', 'loss_ori'): ('direct orientation loss vs. the corner loss alone',
+                                       'only in `loss_ori` (weight {weight})'),
+          ('loss_ori', 'dla_neck'): ('the DLA neck vs. the CenterNet neck',
+                                     'only in the neck: `loss_ori` has the CenterNet neck on '
+                                     'the last stage (`--model ctneck`), `dla_neck` the DLA '
+                                     'neck on all four (`--model ipd3d`); `loss_ori` weight '
+                                     '{weight} in both')}
 
 
 def parse_args(argv=None):
@@ -65,13 +84,21 @@ def run_dir(out: Path, arm: str, seed: int) -> Path:
     return out / f'{arm}_seed{seed}'
 
 
+def arm_epochs(args, arm: str) -> int:
+    """``--epochs`` of 320 frames, as epochs of the arm's frames (the same iterations)."""
+    return args.epochs * 320 // FRAMES.get(arm, 320)
+
+
 def train_command(args, arm: str, seed: int) -> list:
     every = max(1, args.epochs // 4)
-    width, lr, flags = ARMS[arm]
+    model, width, lr, flags = ARMS[arm]
+    frames = FRAMES.get(arm, 320)
+    epochs, every = arm_epochs(args, arm), every * 320 // frames
     weight = 0.0 if arm == 'corner_loss' else args.weight
     return [sys.executable, str(HERE / 'quickstart_learning_curve.py'),
-            str(run_dir(args.out, arm, seed)), '320', str(args.epochs), str(every), str(width),
-            str(lr), '35', '8', '--seed', str(seed), '--loss-ori', str(weight), *flags]
+            str(run_dir(args.out, arm, seed)), str(frames), str(epochs), str(every), str(width),
+            str(lr), '35', '8', '--seed', str(seed), '--loss-ori', str(weight),
+            '--model', model, *flags]
 
 
 def run_all(commands: list, jobs: int) -> None:
@@ -98,9 +125,9 @@ def main(argv=None):
         folder = run_dir(args.out, arm, seed)
         if not (folder / 'error_budget.json').exists():
             budget.append(([sys.executable, str(HERE / 'quickstart_error_budget.py'), str(folder),
-                            str(folder / f'work/epoch_{args.epochs}.pth'),
+                            str(folder / f'work/epoch_{arm_epochs(args, arm)}.pth'),
                             '--results', str(folder / 'error_budget'),
-                            '--input-width', str(ARMS[arm][0])],
+                            '--model', ARMS[arm][0], '--input-width', str(ARMS[arm][1])],
                            folder / 'error_budget.log'))
     run_all(budget, args.jobs)
 
@@ -113,10 +140,11 @@ def main(argv=None):
         rows.append(dict(arm=arm, seed=seed, argv=curve['argv'], train_s=curve['train_s'],
                          curve=curve['curve'], final=final, held_out_budget=held))
     arms = tuple(args.arms)
-    title = TITLES.get(arms, f'{", ".join(arms[1:])} vs. {arms[0]}')
     if arms in TITLES:
-        differ = f'only in `loss_ori` (weight {args.weight}); same worlds'
+        title, differ = TITLES[arms]
+        differ = differ.format(weight=args.weight) + '; same worlds'
     else:
+        title = f'{", ".join(arms[1:])} vs. {arms[0]}'
         differ = (f'from `{arms[0]}` in one thing each (`ARMS` in the script; `loss_ori` weight '
                   f'{args.weight}); same worlds'
                   + (' (`marked_fronts`: the same objects, fronts painted)'
@@ -140,7 +168,7 @@ def main(argv=None):
             f'{f["matched"]} | {ratio} | {b["median_yaw_err_mod_pi"]:.2f} | '
             f'{b["iou"]["predicted"]["share_at_0p7"]:.2f} / '
             f'{b["iou"]["true yaw"]["share_at_0p7"]:.2f} | {r["train_s"]:.0f} |')
-    if arms not in TITLES:
+    if len(arms) > 1:
         final = {(r['arm'], r['seed']): r['final']['car_2d_ap40'] for r in rows}
         lines += ['', '| arm | final Car 2D AP40 by seed | mean | mean change vs. '
                   f'`{arms[0]}` |', '|---|---|---|---|']

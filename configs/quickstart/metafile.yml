@@ -18,25 +18,40 @@ Models:
         Dataset: synthetic-kitti
         Metrics: {}
     Weights: null
-  - Name: ipd3d_res18-ctneck_1xb8-cpu_synthetic-kitti-mono3d
+  - Name: ipd3d_res18-dlaneck_1xb8-cpu_synthetic-kitti-mono3d
     In Collection: Quickstart
-    Config: configs/quickstart/ipd3d_res18-ctneck_1xb8-cpu_synthetic-kitti-mono3d.py
+    Config: configs/quickstart/ipd3d_res18-dlaneck_1xb8-cpu_synthetic-kitti-mono3d.py
     Metadata:
       Architecture:
         - IPD3D
         - ResNet-18
+        - DLANeck (no DCN)
       Training Resources: 1x CPU (2 cores)
     Results:
       - Task: 3D Object Detection
         Dataset: synthetic-kitti
         Metrics: {}
     Weights: null
-  - Name: ipd3d-noipd_res18-ctneck_1xb8-cpu_synthetic-kitti-mono3d
+  - Name: ipd3d-noipd_res18-dlaneck_1xb8-cpu_synthetic-kitti-mono3d
     In Collection: Quickstart
-    Config: configs/quickstart/ipd3d-noipd_res18-ctneck_1xb8-cpu_synthetic-kitti-mono3d.py
+    Config: configs/quickstart/ipd3d-noipd_res18-dlaneck_1xb8-cpu_synthetic-kitti-mono3d.py
     Metadata:
       Architecture:
         - IPD3D (without IPD)
+        - ResNet-18
+        - DLANeck (no DCN)
+      Training Resources: 1x CPU (2 cores)
+    Results:
+      - Task: 3D Object Detection
+        Dataset: synthetic-kitti
+        Metrics: {}
+    Weights: null
+  - Name: ipd3d_res18-ctneck_1xb8-cpu_synthetic-kitti-mono3d
+    In Collection: Quickstart
+    Config: configs/quickstart/ipd3d_res18-ctneck_1xb8-cpu_synthetic-kitti-mono3d.py
+    Metadata:
+      Architecture:
+        - IPD3D (CenterNet neck on the last stage)
         - ResNet-18
       Training Resources: 1x CPU (2 cores)
     Results:

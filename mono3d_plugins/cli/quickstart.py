@@ -33,10 +33,12 @@ import numpy as np
 
 #: --model -> (config under mono3d_plugins::quickstart/, description)
 MODELS = {
-    'ipd3d': ('quickstart/ipd3d_res18-ctneck_1xb8-cpu_synthetic-kitti-mono3d.py',
-              'IPD3D (image-level IPD + IPD3DHead with ORC)'),
-    'no-ipd': ('quickstart/ipd3d-noipd_res18-ctneck_1xb8-cpu_synthetic-kitti-mono3d.py',
+    'ipd3d': ('quickstart/ipd3d_res18-dlaneck_1xb8-cpu_synthetic-kitti-mono3d.py',
+              'IPD3D (image-level IPD + IPD3DHead with ORC and loss_ori, DLA neck)'),
+    'no-ipd': ('quickstart/ipd3d-noipd_res18-dlaneck_1xb8-cpu_synthetic-kitti-mono3d.py',
                'the same network without IPD (no virtual camera)'),
+    'ctneck': ('quickstart/ipd3d_res18-ctneck_1xb8-cpu_synthetic-kitti-mono3d.py',
+               'the same IPD3D with the CenterNet neck on the stride-32 features alone'),
 }
 TRAIN_CAMERA = 'kitti'
 UNSEEN_CAMERA = 'unseen'
@@ -152,7 +154,9 @@ def load_config(args, train_root: Path):
 
 
 def train(cfg, args, work_dir: Path):
-    """Train in this process; returns (model, checkpoint path, progress hook)."""
+    """Train in this process; returns (model, checkpoint path, progress hook). The model holds
+    the saved checkpoint's weights (with an ``EMAHook``: the averaged ones, as the checkpoint
+    and hence the pictures and the demo), not the last step's."""
     import torch
     from mmengine.runner import Runner
 
@@ -175,7 +179,10 @@ def train(cfg, args, work_dir: Path):
     progress = TrainProgressBarHook()
     runner.register_hook(progress)
     model = runner.train()
-    return model, work_dir / f'epoch_{epochs}.pth', progress
+    checkpoint = work_dir / f'epoch_{epochs}.pth'
+    state = torch.load(checkpoint, map_location='cpu', weights_only=False)
+    model.load_state_dict(state['state_dict'])
+    return model, checkpoint, progress
 
 
 # -------------------------------------------------------------------------- evaluate

@@ -11,7 +11,7 @@ from mono3d_plugins.apis import CameraCalib, Mono3DInferencer, Mono3DInputError,
 from mono3d_plugins.cli.mm_tools import package_config
 from mono3d_plugins.synthetic import PRESETS, render, sample_scene
 
-QUICKSTART = package_config('quickstart/ipd3d_res18-ctneck_1xb8-cpu_synthetic-kitti-mono3d.py')
+QUICKSTART = package_config('quickstart/ipd3d_res18-dlaneck_1xb8-cpu_synthetic-kitti-mono3d.py')
 SMOKE = package_config('quickstart/smoke_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py')
 
 

@@ -11,7 +11,7 @@ from mono3d_plugins.cli import demo as demo_cli
 from mono3d_plugins.cli.mm_tools import package_config
 from mono3d_plugins.synthetic import PRESETS, render, sample_scene
 
-CONFIG = str(package_config('quickstart/ipd3d_res18-ctneck_1xb8-cpu_synthetic-kitti-mono3d.py'))
+CONFIG = str(package_config('quickstart/ipd3d_res18-dlaneck_1xb8-cpu_synthetic-kitti-mono3d.py'))
 
 
 @pytest.fixture

@@ -11,7 +11,7 @@ import pytest
 
 from mono3d_plugins import synthetic
 
-BASE = 'quickstart/ipd3d_res18-ctneck_1xb8-cpu_synthetic-kitti-mono3d.py'
+BASE = 'quickstart/ipd3d_res18-dlaneck_1xb8-cpu_synthetic-kitti-mono3d.py'
 
 
 def _mim():

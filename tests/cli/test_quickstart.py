@@ -89,8 +89,12 @@ def test_quickstart_configs_build_and_are_listed(model):
     assert isinstance(MODELS.build(cfg.model), IPD3D)
     steps = {name: [t['type'] for t in cfg[name].dataset.pipeline]
              for name in ('train_dataloader', 'test_dataloader')}
-    assert ('VirtualCameraTransform' in steps['test_dataloader']) == (model == 'ipd3d')
-    assert ('VirtualCameraTransform' in steps['train_dataloader']) == (model == 'ipd3d')
+    assert ('VirtualCameraTransform' in steps['test_dataloader']) == (model != 'no-ipd')
+    assert ('VirtualCameraTransform' in steps['train_dataloader']) == (model != 'no-ipd')
+    # the head reads all four backbone stages through the DLA neck, except in the ablation
+    neck = 'CTResNetNeck' if model == 'ctneck' else 'DLANeck'
+    assert cfg.model.neck.type.endswith(neck)
+    assert len(cfg.model.backbone.out_indices) == (1 if model == 'ctneck' else 4)
     for name in steps:
         pack = cfg[name].dataset.pipeline[-1]
         assert tuple(pack['meta_keys']) == IPD_META_KEYS

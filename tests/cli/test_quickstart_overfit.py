@@ -7,7 +7,7 @@ import pytest
 from tests.support.overfit import assert_memorised, overfit
 
 CONFIG = 'quickstart/smoke_res18-ctneck_1xb4-cpu_synthetic-kitti-mono3d.py'
-IPD3D_CONFIG = 'quickstart/ipd3d_res18-ctneck_1xb8-cpu_synthetic-kitti-mono3d.py'
+IPD3D_CONFIG = 'quickstart/ipd3d_res18-dlaneck_1xb8-cpu_synthetic-kitti-mono3d.py'
 
 
 @pytest.mark.slow
