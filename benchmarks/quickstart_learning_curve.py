@@ -63,8 +63,9 @@ parser.add_argument('--model', choices=sorted(qs.MODELS), default='ipd3d',
                     help="the quickstart's --model (default ipd3d; ctneck: its CenterNet-neck "
                          'ablation)')
 parser.add_argument('--ema', type=float, default=None, metavar='MOMENTUM',
-                    help="train with mmengine's EMAHook (ExponentialMovingAverage of this "
-                         'momentum, buffers too); checkpoints then hold the averaged weights')
+                    help="mmengine's EMAHook (ExponentialMovingAverage of this momentum, buffers "
+                         "too; checkpoints then hold the averaged weights); 0: off (default: "
+                         "the config's, momentum 0.01 since the quickstart has it)")
 cli = parser.parse_args()
 out, frames, epochs, every = cli.out, cli.frames, cli.epochs, cli.every
 width, lr, max_distance, batch = cli.width, cli.lr, cli.max_distance, cli.batch
@@ -93,9 +94,9 @@ if cli.loss_depth is not None:
     cfg.model.bbox_head.loss_depth = dict(type='mmdet.L1Loss', loss_weight=cli.loss_depth)
 if cli.symmetric_orientation:
     cfg.model.bbox_head.symmetric_orientation = True
-if cli.ema is not None:
+if cli.ema is not None:  # 0: off
     cfg.custom_hooks = [dict(type='EMAHook', ema_type='ExponentialMovingAverage',
-                             momentum=cli.ema, update_buffers=True)]
+                             momentum=cli.ema, update_buffers=True)] if cli.ema > 0 else []
 from_cfg = Runner.from_cfg.__func__
 
 

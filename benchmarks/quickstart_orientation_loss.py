@@ -35,25 +35,29 @@ from _results import command_line, write_results
 HERE = Path(__file__).resolve().parent
 #: arm -> (quickstart --model, input width, lr, flags of quickstart_learning_curve.py besides
 #: ``--loss-ori WEIGHT``); ``corner_loss`` turns ``loss_ori`` off (``--loss-ori 0``). The arms
-#: up to ``lr_8e-3`` were measured on the quickstart config of their time, which had the
-#: CenterNet neck (``ctneck``); ``dla_neck`` is today's quickstart config, the DLA neck.
+#: up to ``lr_8e-3`` were measured on the quickstart config of their time: the CenterNet neck
+#: (``ctneck``), no EMA (``--ema 0``); ``dla_neck`` has the DLA neck, and the arms after it add
+#: the EMA (the config's) and more training frames (:data:`FRAMES`): today's quickstart config
+#: is ``dla_neck_1280_frames``.
+NO_EMA = ['--ema', '0']
 ARMS = {
-    'corner_loss': ('ctneck', 320, 0.004, []),
-    'loss_ori': ('ctneck', 320, 0.004, []),
+    'corner_loss': ('ctneck', 320, 0.004, NO_EMA),
+    'loss_ori': ('ctneck', 320, 0.004, NO_EMA),
     # mmengine EMAHook, momentum 0.01 (~100 iterations)
     'ema': ('ctneck', 320, 0.004, ['--ema', '0.01']),
-    'marked_fronts': ('ctneck', 320, 0.004, ['--marked-fronts']),  # the world's fronts painted
-    'loss_depth': ('ctneck', 320, 0.004, ['--loss-depth', '1']),  # IPD3DHead loss_depth, weight 1
-    'symmetric_orientation': ('ctneck', 320, 0.004, ['--symmetric-orientation']),
-    'input_416': ('ctneck', 416, 0.004, []),  # 416 x 128 input instead of 320 x 96
-    'lr_2e-3': ('ctneck', 320, 0.002, []),  # Adam lr 2e-3 instead of 4e-3
-    'lr_8e-3': ('ctneck', 320, 0.008, []),
-    'dla_neck': ('ipd3d', 320, 0.004, []),  # all four stages into the DLA neck
+    'marked_fronts': ('ctneck', 320, 0.004, NO_EMA + ['--marked-fronts']),  # fronts painted
+    'loss_depth': ('ctneck', 320, 0.004, NO_EMA + ['--loss-depth', '1']),  # weight 1
+    'symmetric_orientation': ('ctneck', 320, 0.004, NO_EMA + ['--symmetric-orientation']),
+    'input_416': ('ctneck', 416, 0.004, NO_EMA),  # 416 x 128 input instead of 320 x 96
+    'lr_2e-3': ('ctneck', 320, 0.002, NO_EMA),  # Adam lr 2e-3 instead of 4e-3
+    'lr_8e-3': ('ctneck', 320, 0.008, NO_EMA),
+    'dla_neck': ('ipd3d', 320, 0.004, NO_EMA),  # all four stages into the DLA neck
     'dla_neck_ema': ('ipd3d', 320, 0.004, ['--ema', '0.01']),
     'dla_neck_640_frames': ('ipd3d', 320, 0.004, ['--ema', '0.01']),
+    'dla_neck_1280_frames': ('ipd3d', 320, 0.004, ['--ema', '0.01']),
 }
 #: arms trained on other than 320 frames; their epochs scale so that the iterations stay equal
-FRAMES = {'dla_neck_640_frames': 640}
+FRAMES = {'dla_neck_640_frames': 640, 'dla_neck_1280_frames': 1280}
 #: arms compared on their own -> (title, what the arms differ in)
 TITLES = {('corner_loss', 'loss_ori'): ('direct orientation loss vs. the corner loss alone',
                                        'only in `loss_ori` (weight {weight})'),
@@ -152,7 +156,9 @@ def main(argv=None):
     lines = [f'# Quickstart: {title}', '',
              f'Held-out frames of the training camera (20 frames, '
              f'{rows[0]["held_out_budget"]["true_cars"]} true cars); '
-             f'{args.epochs} epochs = {args.epochs * 40} iterations of batch 8, one torch '
+             f'{args.epochs} epochs = {args.epochs * 40} iterations of batch 8'
+             + (' (arms on more frames: fewer epochs, the same iterations)'
+                if any(arm in FRAMES for arm in args.arms) else '') + ', one torch '
              f'thread. Arms differ {differ}, seeds and budget. Matched cars: score >= 0.3.',
              '',
              '| arm | seed | Car 2D AP40 (moderate) by iteration | final Car 2D AP40 | matched '

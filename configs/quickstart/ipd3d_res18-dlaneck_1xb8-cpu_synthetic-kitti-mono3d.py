@@ -25,12 +25,18 @@
 #   (benchmarks/results/quickstart_orientation_loss.md): Car 2D AP40 3.0 / 5.0 without,
 #   28.6 / 25.4 with it (weight 3: 18.2 / 16.4,
 #   benchmarks/results/quickstart_orientation_loss_weight3.md).
-# - Input 320 x 96 (scale 0.26 of the 1242 x 375 camera), batch 8, 20 epochs of the 320
-#   frames (800 iterations), Adam lr 4e-3 with a warm-up and a cosine decay over the run, no
-#   flip augmentation beyond SMOKE's. Input, batch and lr were chosen by a learning curve
-#   on the quickstart's world (benchmarks/results/quickstart_learning_curve.md: batch 8 beat
-#   batch 4 at equal compute); 800 iterations are what the quickstart's 10-minute budget
-#   holds on 2 idle cores (~2.3 iterations per second).
+# - Data and schedule: 1280 training frames, 5 epochs = 800 iterations of batch 8 (each
+#   frame seen about 5 times), input 320 x 96 (scale 0.26 of the 1242 x 375 camera), Adam lr
+#   4e-3 with a warm-up and a cosine decay over the run, an EMA of the weights (mmengine's
+#   EMAHook, momentum 0.01; checkpoints hold the averaged weights), no flip augmentation
+#   beyond SMOKE's. Measured, two seeds, 800 iterations, same held-out frames: 320 frames
+#   seen 20 times give Car 2D AP40 53.1 / 53.4, 640 frames 70.5 / 68.5, 1280 frames
+#   72.4 / 76.0 (benchmarks/results/quickstart_frames.md); without the EMA (320 frames)
+#   48.2 / 57.9, the same mean, a wider spread (benchmarks/results/quickstart_neck_ema.md).
+#   Input, batch and lr were chosen by a learning curve on the quickstart's world with the
+#   CenterNet neck (benchmarks/results/quickstart_learning_curve.md: batch 8 beat batch 4 at
+#   equal compute); 800 iterations are what the quickstart's 10-minute budget holds on 2 idle
+#   cores (~2 iterations per second).
 #
 # Data: mono3d-quickstart writes it; or `mono3d-synth --out data/synthetic --cameras kitti`
 # and MONO3D_SYNTH_ROOT (with a trailing '/').
@@ -117,7 +123,7 @@ val_evaluator = [
 ]
 test_evaluator = val_evaluator
 
-max_epochs = 20
+max_epochs = 5
 train_cfg = dict(type='EpochBasedTrainLoop', max_epochs=max_epochs, val_interval=max_epochs)
 val_cfg = dict(type='ValLoop')
 test_cfg = dict(type='TestLoop')
@@ -131,5 +137,7 @@ optim_wrapper = dict(type='OptimWrapper',
 
 default_hooks = dict(logger=dict(type='LoggerHook', interval=10),
                      checkpoint=dict(type='CheckpointHook', interval=max_epochs))
+custom_hooks = [dict(type='EMAHook', ema_type='ExponentialMovingAverage', momentum=0.01,
+                     update_buffers=True)]
 env_cfg = dict(dist_cfg=dict(backend='gloo'))
 randomness = dict(seed=0)

@@ -65,11 +65,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--model', choices=sorted(MODELS), default='ipd3d',
                         help='; '.join(f'{k}: {v[1]}' for k, v in MODELS.items())
                         + ' (default ipd3d)')
-    parser.add_argument('--frames', type=int, default=320, help='training frames (default 320)')
+    parser.add_argument('--frames', type=int, default=1280,
+                        help='training frames (default 1280)')
     parser.add_argument('--val-frames', type=int, default=60,
                         help='held-out frames per camera (default 60)')
-    parser.add_argument('--epochs', type=int, default=20,
-                        help='training epochs (default 20: 800 iterations of batch 8)')
+    parser.add_argument('--epochs', type=int, default=5,
+                        help='training epochs (default 5: 800 iterations of batch 8)')
     parser.add_argument('--seed', type=int, default=0,
                         help='seed of the world and of the training (default 0)')
     parser.add_argument('--max-distance', type=float, default=WORLD['distance'][1],
