@@ -23,10 +23,11 @@ def test_quickstart_smoke_memorises_its_frames(tmp_path):
 @pytest.mark.slow
 def test_quickstart_ipd3d_memorises_its_frames(tmp_path):
     scores, losses = overfit(tmp_path, IPD3D_CONFIG, 'kitti', img_scale=(320, 96),
-                             iterations=150)
-    # measured (world seed 0, 150 iterations, with the config's loss_ori): 2 torch threads:
-    # loss 7.58 -> 1.27; 2D AP40 Car / Pedestrian / Cyclist 74.7 / 100 / 100 (mean 91.6),
-    # matched 0.87, median depth ratio 1.002; 1 thread: loss 7.58 -> 1.42, Car 64.7 (mean
-    # 88.2), matched 0.87 (200 iterations, 2 threads: Car 55.0, matched 0.80, loss -> 1.26);
-    # with lr = 0: loss 7.58 -> 7.58, AP40 0, matched 0
+                             iterations=300)
+    # measured (world seed 0, the config's DLA neck and loss_ori): 300 iterations, 2 torch
+    # threads: loss 7.99 -> 1.06; 2D AP40 Car / Pedestrian / Cyclist 69.1 / 100 / 100 (mean
+    # 89.7), matched 0.87, median depth ratio 1.01; 1 thread: loss -> 1.07, Car 65.4 (mean
+    # 88.5), matched 0.87. Fewer iterations do not memorise on every thread count: 150
+    # iterations, 1 thread: mean 69.3, matched 0.53 (2 threads: 91.0, 0.87); 200, 1 thread:
+    # 82.9, 0.80
     assert_memorised(scores, losses, min_ap40=80, min_matched=0.8)
