@@ -18,20 +18,23 @@ each as an option:
   ``SMOKECoder._decode_orientation`` (``alpha = atan2(s, c) - pi / 2``) maps back to the
   true yaw, ``(cos alpha, -sin alpha)``, averaged over the objects. SMOKE supervises the
   orientation only through the corner L1 of ``B_i^ori``; in the CPU quickstart's 800
-  iterations that does not learn the yaw, and adding this term lifts Car 2D AP40 about
-  sevenfold (two seeds, ``benchmarks/results/quickstart_orientation_loss.md``).
+  iterations (with its earlier CenterNet neck) that does not learn the yaw, and adding this
+  term lifts Car 2D AP40 about sevenfold (two seeds,
+  ``benchmarks/results/quickstart_orientation_loss.md``).
 - **Direct depth loss** (``loss_depth``; not in SMOKE or IPD3D, off by default): a loss
   on each object's relative depth ``z_pred / z_gt`` against 1, i.e. its absolute relative
   depth error ``|z_pred - z_gt| / z_gt`` with an L1 loss, averaged over the objects. SMOKE
   supervises the depth only through the corner L1 of ``B_i^loc``. On the CPU quickstart
-  it does not lift Car 2D AP40 (two seeds, ``benchmarks/results/quickstart_arms.md``).
+  with its earlier CenterNet neck it does not lift Car 2D AP40 (two seeds,
+  ``benchmarks/results/quickstart_arms.md``).
 - **Front/back-symmetric orientation** (``symmetric_orientation``; not in SMOKE or IPD3D, off
   by default): for objects whose front and back look alike (the synthetic world's boxes), a
   yaw and the yaw turned by ``pi`` give the same box, yet SMOKE's corner L1 matches corners
   by index and charges the turned one the largest residual. With this switch the corner
   residual of ``B_i^ori`` is the smaller of ``B_i^ori``'s and that of ``B_i^ori`` turned by
   ``pi``, and ``loss_ori`` the smaller of the losses to ``t`` and ``-t``. On the CPU
-  quickstart it does not lift Car 2D AP40 (two seeds, ``benchmarks/results/quickstart_arms.md``).
+  quickstart with its earlier CenterNet neck it does not lift Car 2D AP40 (two seeds,
+  ``benchmarks/results/quickstart_arms.md``).
 - **Multi-group refinement** (Table II, row 4; CBGS [24]): ``class_groups``
   splits the classes into groups, each with its own 1x1 classification conv
   (its classes' heatmap channels) and 1x1 regression conv (8 SMOKE channels, +1
