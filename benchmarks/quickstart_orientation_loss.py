@@ -94,10 +94,9 @@ def arm_epochs(args, arm: str) -> int:
 
 
 def train_command(args, arm: str, seed: int) -> list:
-    every = max(1, args.epochs // 4)
     model, width, lr, flags = ARMS[arm]
-    frames = FRAMES.get(arm, 320)
-    epochs, every = arm_epochs(args, arm), every * 320 // frames
+    frames, epochs = FRAMES.get(arm, 320), arm_epochs(args, arm)
+    every = max(1, epochs // 4)
     weight = 0.0 if arm == 'corner_loss' else args.weight
     return [sys.executable, str(HERE / 'quickstart_learning_curve.py'),
             str(run_dir(args.out, arm, seed)), str(frames), str(epochs), str(every), str(width),
